@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from spctom_casadi import PathDynamics, load_limits, load_path, load_robot
-from spctom_casadi.solvers.ftm_spline import normalizers, reference_pctom, solve_ftm
-from spctom_casadi.solvers.spline import PhaseSpline, SplineProblem
+from spctom_casadi.solvers.ftm.method import normalizers, reference_pctom, solve_ftm
+from spctom_casadi.solvers.ftm.phase_spline import PhaseSpline, SplineProblem
 
 TABLE_4_3 = [0.036, 0.216, 0.492, 0.752, 0.956]  # the parabolic PCTOM's switching points
 

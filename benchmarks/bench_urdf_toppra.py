@@ -2,7 +2,7 @@
 
     /work/venv/bin/python benchmarks/bench_urdf_toppra.py [--runs 3] [--grid 1000]
 
-Robot: tests/data/ur5.urdf through :func:`spctom_casadi.urdf.load_urdf`, torque limits from
+Robot: tests/data/ur5.urdf through :func:`spctom_casadi.model.urdf.load_urdf`, torque limits from
 its ``<limit effort=...>`` (150, 150, 150, 28, 28, 28 N m). Path (as tests/test_urdf.py):
 q(s) = q_a + (q_b - q_a) (10 s^3 - 15 s^4 + 6 s^5) + bump sin(pi s).
 
@@ -30,11 +30,11 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi import PathDynamics
-from spctom_casadi.limits import Limits
-from spctom_casadi.path import JointPath
+from spctom_casadi.model.joint_path import JointPath
+from spctom_casadi.model.urdf import load_urdf
+from spctom_casadi.problem.limits import Limits
 from spctom_casadi.solvers.pctom import _plan, solve_pctom
 from spctom_casadi.solvers.transcription import solve_ipopt
-from spctom_casadi.urdf import load_urdf
 
 URDF = FsPath(__file__).resolve().parents[1] / "tests" / "data" / "ur5.urdf"
 Q_A = np.array([0.0, -1.6, 1.2, -1.2, -1.5, 0.0])

@@ -5,17 +5,30 @@ coefficients by AD); :class:`Limits` bound torques and torque rates; solvers ret
 :class:`~spctom_casadi.trajectory.Trajectory` checked densely against the limits.
 """
 
-from .branches import PathError
-from .dynamics import Coefficients, PathDynamics
-from .limits import Limits
-from .model_files import ModelFileError, load_limits, load_path, load_robot
-from .path import JointPath, Path
-from .robot import Friction, Robot
-from .trajectory import PlanningError, Status, Trajectory
+from spctom_casadi.errors import ModelFileError, PathError, PlanningError, Status
+from spctom_casadi.model.files import load_limits, load_path, load_robot
+from spctom_casadi.model.joint_path import JointPath
+from spctom_casadi.model.path import Path
+from spctom_casadi.model.robot import Friction, Robot
+from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
+from spctom_casadi.problem.limits import Limits
+from spctom_casadi.trajectory import Trajectory
 
 __all__ = [
-    "Coefficients", "Friction", "JointPath", "Limits", "ModelFileError", "Path", "PathDynamics",
-    "PathError", "PlanningError", "Robot", "Status", "Trajectory", "load_limits", "load_path",
+    "Coefficients",
+    "Friction",
+    "JointPath",
+    "Limits",
+    "ModelFileError",
+    "Path",
+    "PathDynamics",
+    "PathError",
+    "PlanningError",
+    "Robot",
+    "Status",
+    "Trajectory",
+    "load_limits",
+    "load_path",
     "load_robot",
 ]
 __version__ = "0.1.0"

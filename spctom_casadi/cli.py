@@ -24,10 +24,9 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from . import solvers
-from .branches import PathError
-from .dynamics import FIELDS, PathDynamics
-from .model_files import (
+from spctom_casadi import solvers
+from spctom_casadi.errors import PathError, PlanningError
+from spctom_casadi.model.files import (
     ModelFileError,
     builtin_names,
     limit_set_names,
@@ -36,8 +35,9 @@ from .model_files import (
     load_robot,
     path_robot,
 )
-from .solvers import METHODS
-from .trajectory import PlanningError, Trajectory
+from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
+from spctom_casadi.solvers import METHODS
+from spctom_casadi.trajectory import Trajectory
 
 EXIT_BAD_INPUT, EXIT_NO_PLAN = 2, 3
 
@@ -47,24 +47,33 @@ def _progress(message: str) -> None:
 
 
 def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
-    p.add_argument("--path", default="parabolic", help="built-in path name or .toml file "
-                   "(default: parabolic)")
-    p.add_argument("--robot", help="built-in robot name or .toml file (default: the robot the "
-                   "path file names)")
+    p.add_argument(
+        "--path", default="parabolic", help="built-in path name or .toml file (default: parabolic)"
+    )
+    p.add_argument(
+        "--robot", help="built-in robot name or .toml file (default: the robot the path file names)"
+    )
     p.add_argument("--branch", help="IK branch, e.g. up or down (default: the path's)")
-    p.add_argument("--plan-friction", action="store_true",
-                   help="include the robot file's Coulomb and viscous friction in the plan")
+    p.add_argument(
+        "--plan-friction",
+        action="store_true",
+        help="include the robot file's Coulomb and viscous friction in the plan",
+    )
     if limits:
-        p.add_argument("--limits", default="medium", help="limit set name: medium, high, low "
-                       "(and j20, j50 for the SCORBOT); default medium")
+        p.add_argument(
+            "--limits",
+            default="medium",
+            help="limit set name: medium, high, low (and j20, j50 for the SCORBOT); default medium",
+        )
         p.add_argument("--limits-file", help="limits .toml file (default: the robot's)")
 
 
 def _problem(args) -> tuple[PathDynamics, object]:
     robot_name = args.robot or path_robot(args.path) or "elbow"
     robot = load_robot(robot_name)
-    dyn = PathDynamics(robot, load_path(args.path), branch=args.branch,
-                       plan_friction=args.plan_friction)
+    dyn = PathDynamics(
+        robot, load_path(args.path), branch=args.branch, plan_friction=args.plan_friction
+    )
     limits = None
     if hasattr(args, "limits"):
         limits = load_limits(args.limits_file or robot_name, args.limits)
@@ -102,8 +111,12 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
     raises PlanningError (:func:`spctom_casadi.solvers.solve`)."""
     options = {
         "pctom": {"n_grid": args.grid or 1000},
-        "ipopt": {"intervals": args.intervals, "refine_tol": args.refine, "guess": args.guess,
-                  "progress": _progress},
+        "ipopt": {
+            "intervals": args.intervals,
+            "refine_tol": args.refine,
+            "guess": args.guess,
+            "progress": _progress,
+        },
         "ftm": {"progress": _progress},
     }.get(method, {})
     return solvers.solve(method, dyn, limits, **options)
@@ -113,9 +126,11 @@ def summary_line(traj: Trajectory) -> str:
     c = traj.check_result or traj.check()
     jerk = "n/a" if c.max_jerk_ratio is None else f"{c.max_jerk_ratio:.4f}"
     d = traj.dynamics
-    return (f"{d.robot.name}/{d.path.name} {traj.limits.name} {traj.method}: "
-            f"T = {traj.motion_time:.4f} s, worst torque ratio {c.max_torque_ratio:.4f}, "
-            f"worst jerk ratio {jerk}, status {traj.status}")
+    return (
+        f"{d.robot.name}/{d.path.name} {traj.limits.name} {traj.method}: "
+        f"T = {traj.motion_time:.4f} s, worst torque ratio {c.max_torque_ratio:.4f}, "
+        f"worst jerk ratio {jerk}, status {traj.status}"
+    )
 
 
 def cmd_solve(args) -> int:
@@ -135,8 +150,14 @@ def cmd_solve(args) -> int:
 
 def _write_failure(args, dyn, limits, err: PlanningError) -> None:
     if args.json:
-        report = {"robot": dyn.robot.name, "path": dyn.path.name, "limits": limits.name,
-                  "method": args.method, "status": str(err.status), "message": err.message}
+        report = {
+            "robot": dyn.robot.name,
+            "path": dyn.path.name,
+            "limits": limits.name,
+            "method": args.method,
+            "status": str(err.status),
+            "message": err.message,
+        }
         FsPath(args.json).write_text(json.dumps(report, indent=2, default=str))
 
 
@@ -149,7 +170,7 @@ def _export(traj: Trajectory, args) -> None:
     if args.csv:
         traj.to_csv(args.csv, rate_hz=args.rate)
     if args.plot:
-        from . import plots
+        from spctom_casadi.analysis import plots
 
         plots.save(plots.summary(traj), args.plot)
     for name in ("json", "csv", "plot"):
@@ -158,7 +179,7 @@ def _export(traj: Trajectory, args) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from .simulate import simulate_tracking
+    from spctom_casadi.analysis.simulate import simulate_tracking
 
     dyn, limits = _problem(args)
     try:
@@ -170,79 +191,111 @@ def cmd_simulate(args) -> int:
     m = result.measures()
     print(summary_line(traj))
     rms = ", ".join(f"{v:.2f}" for v in m["rms_joint_error_deg"])
-    print(f"tracking (PID {1 / (result.t[1] - result.t[0]):.0f} Hz): max Cartesian error "
-          f"{m['max_cartesian_error_cm']:.2f} cm, max distance from the path "
-          f"{m['max_path_error_cm']:.2f} cm, RMS joint errors [{rms}] deg")
+    print(
+        f"tracking (PID {1 / (result.t[1] - result.t[0]):.0f} Hz): max Cartesian error "
+        f"{m['max_cartesian_error_cm']:.2f} cm, max distance from the path "
+        f"{m['max_path_error_cm']:.2f} cm, RMS joint errors [{rms}] deg"
+    )
     if args.json:
         FsPath(args.json).parent.mkdir(parents=True, exist_ok=True)
         FsPath(args.json).write_text(json.dumps(m, indent=2, default=float))
     if args.plot:
-        from . import plots
+        from spctom_casadi.analysis import plots
 
         plots.save(plots.tracking(result), args.plot)
     return 0
 
 
 def cmd_study(args) -> int:
-    from .studies_runner import run_studies
+    from spctom_casadi.studies.runner import run_studies
 
     return run_studies(args.name, FsPath(args.out), progress=_progress)
 
 
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", default="ipopt", choices=METHODS,
-                   help="ipopt: SPCTOM to optimality (default); pctom: torque-only "
-                   "time-optimal; ftm: the thesis's spline + Flexible Tolerance Method; "
-                   "quintic: the slowest-safe quintic baseline")
+    p.add_argument(
+        "--method",
+        default="ipopt",
+        choices=METHODS,
+        help="ipopt: SPCTOM to optimality (default); pctom: torque-only "
+        "time-optimal; ftm: the thesis's spline + Flexible Tolerance Method; "
+        "quintic: the slowest-safe quintic baseline",
+    )
     p.add_argument("--intervals", type=int, default=200, help="Ipopt grid size N")
     p.add_argument("--refine", type=float, help="Ipopt: double N until T changes < REFINE")
-    p.add_argument("--guess", default="quintic", choices=("quintic", "pctom"),
-                   help="Ipopt initial guess")
+    p.add_argument(
+        "--guess", default="quintic", choices=("quintic", "pctom"), help="Ipopt initial guess"
+    )
     p.add_argument("--grid", type=int, help="PCTOM s-grid intervals (default 1000)")
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="spctom", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="spctom", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = ap.add_subparsers(dest="command", required=True)
+
     def add(name: str, help: str, example: str):
-        return sub.add_parser(name, help=help, description=f"{help}.\n\nexample:\n  {example}",
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+        return sub.add_parser(
+            name,
+            help=help,
+            description=f"{help}.\n\nexample:\n  {example}",
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
 
     add("models", "list built-in robots, paths and limit sets", "spctom models")
-    p = add("coefficients", "print or export the path coefficients",
-            "spctom coefficients --robot elbow --path parabolic --points 101 --csv c.csv")
+    p = add(
+        "coefficients",
+        "print or export the path coefficients",
+        "spctom coefficients --robot elbow --path parabolic --points 101 --csv c.csv",
+    )
     _add_problem(p, limits=False)
     p.add_argument("--points", type=int, default=11, help="grid points in s (default 11)")
     p.add_argument("--csv", help="write every coefficient on the grid to CSV")
-    p = add("solve", "plan a motion and certify it against the limits",
-            "spctom solve --robot scorbot --path line --limits low --method ipopt "
-            "--json plan.json --csv plan.csv --rate 200 --plot plan.png")
+    p = add(
+        "solve",
+        "plan a motion and certify it against the limits",
+        "spctom solve --robot scorbot --path line --limits low --method ipopt "
+        "--json plan.json --csv plan.csv --rate 200 --plot plan.png",
+    )
     _add_problem(p)
     _add_solver_options(p)
     p.add_argument("--json", help="write the JSON report")
     p.add_argument("--csv", help="write the trajectory (t, s, ..., torques, rates) to CSV")
     p.add_argument("--rate", type=float, help="CSV sample rate [Hz], e.g. 200 for a controller")
     p.add_argument("--plot", help="write the summary figure (PNG)")
-    p = add("simulate", "PID tracking simulation of a planned motion (SCORBOT + friction)",
-            "spctom simulate --robot scorbot --path line --method pctom --plot track.png")
+    p = add(
+        "simulate",
+        "PID tracking simulation of a planned motion (SCORBOT + friction)",
+        "spctom simulate --robot scorbot --path line --method pctom --plot track.png",
+    )
     _add_problem(p)
     _add_solver_options(p)
     p.add_argument("--json", help="write the tracking report")
-    p.add_argument("--feedforward", choices=("gravity", "model"),
-                   help="add gravity or planned-torque feed-forward (default: none, as in "
-                   "the thesis)")
+    p.add_argument(
+        "--feedforward",
+        choices=("gravity", "model"),
+        help="add gravity or planned-torque feed-forward (default: none, as in the thesis)",
+    )
     p.add_argument("--plot", help="write the tracking figure (PNG)")
-    p = add("study", "run a study (or all) and write its report",
-            "spctom study all --out results   # studies: curves, thesis_tables, "
-            "jerk_convergence, ftm_grid_sensitivity, tracking")
+    p = add(
+        "study",
+        "run a study (or all) and write its report",
+        "spctom study all --out results   # studies: curves, thesis_tables, "
+        "jerk_convergence, ftm_grid_sensitivity, tracking",
+    )
     p.add_argument("name", help="study name or 'all'")
     p.add_argument("--out", default="results", help="output folder (default results/)")
     return ap
 
 
-COMMANDS = {"models": cmd_models, "coefficients": cmd_coefficients, "solve": cmd_solve,
-            "simulate": cmd_simulate, "study": cmd_study}
+COMMANDS = {
+    "models": cmd_models,
+    "coefficients": cmd_coefficients,
+    "solve": cmd_solve,
+    "simulate": cmd_simulate,
+    "study": cmd_study,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,31 +19,12 @@ from __future__ import annotations
 import csv
 import json
 from dataclasses import dataclass, field
-from enum import StrEnum
 
 import numpy as np
 
-from .dynamics import PathDynamics
-from .limits import Limits, limit_ratio
-
-
-class Status(StrEnum):
-    SUCCESS = "success"
-    LIMITS_VIOLATED = "limits_violated"
-    INFEASIBLE = "infeasible"
-    NOT_CONVERGED = "not_converged"
-    INTERRUPTED = "interrupted"
-    ERROR = "error"
-
-
-class PlanningError(RuntimeError):
-    """A solver that could not return a plan: its status, message and diagnostics."""
-
-    def __init__(self, status: Status, message: str, info: dict | None = None,
-                 trajectory: Trajectory | None = None) -> None:
-        super().__init__(f"{status.value}: {message}")
-        self.status, self.message, self.info, self.trajectory = status, message, info or {}, \
-            trajectory
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits, limit_ratio
 
 
 @dataclass
@@ -139,10 +120,20 @@ class Trajectory:
         qd = co.dq * sd[:, None]
         qdd = co.dq * sdd[:, None] + co.ddq * sd[:, None] ** 2
         # the corrected (2.25): qddd = q3 sd^3 + 3 q2 sd sdd + q1 sddd (qk: k-th s-derivative)
-        qddd = (co.dddq * sd[:, None] ** 3 + 3 * co.ddq * (sd * sdd)[:, None]
-                + co.dq * sddd[:, None])
-        return Samples(t, s, sd, sdd, sddd, co.q, qd, qdd, qddd, co.torque(sd, sdd),
-                       co.torque_rate(sd, sdd, sddd))
+        qddd = co.dddq * sd[:, None] ** 3 + 3 * co.ddq * (sd * sdd)[:, None] + co.dq * sddd[:, None]
+        return Samples(
+            t,
+            s,
+            sd,
+            sdd,
+            sddd,
+            co.q,
+            qd,
+            qdd,
+            qddd,
+            co.torque(sd, sdd),
+            co.torque_rate(sd, sdd, sddd),
+        )
 
     def resample(self, rate_hz: float) -> Samples:
         """Samples at a controller rate (the last sample is the final rest state)."""
@@ -170,8 +161,15 @@ class Trajectory:
             k = int(np.argmax(r))
             worst[name] = (float(r[k]), float(d.t[k]))
         jerk = worst.get("torque_rate", (None, None))
-        self.check_result = Check(worst["torque"][0], jerk[0], worst["torque"][1], jerk[1],
-                                  d.t.size, tolerance, {k: v[0] for k, v in worst.items()})
+        self.check_result = Check(
+            worst["torque"][0],
+            jerk[0],
+            worst["torque"][1],
+            jerk[1],
+            d.t.size,
+            tolerance,
+            {k: v[0] for k, v in worst.items()},
+        )
         return self.check_result
 
     def certified(self, **kwargs) -> Trajectory:
@@ -184,7 +182,10 @@ class Trajectory:
             raise PlanningError(
                 Status.LIMITS_VIOLATED,
                 f"{self.method}: dense check failed: worst ratios "
-                + ", ".join(f"{k} {v:.5f}" for k, v in c.ratios.items()), self.info, self)
+                + ", ".join(f"{k} {v:.5f}" for k, v in c.ratios.items()),
+                self.info,
+                self,
+            )
         return self
 
     def report(self) -> dict:
@@ -192,11 +193,19 @@ class Trajectory:
         c = self.check_result or self.check()
         dyn = self.dynamics
         return {
-            "robot": dyn.robot.name, "path": dyn.path.name, "branch": dyn.branch,
-            "limits": self.limits.name, "method": self.method, "status": str(self.status),
-            "motion_time": self.motion_time, "max_torque_ratio": c.max_torque_ratio,
-            "max_jerk_ratio": c.max_jerk_ratio, "ratios": c.ratios, "check_samples": c.samples,
-            "intervals": int(self.t.size - 1), **_jsonable(self.info),
+            "robot": dyn.robot.name,
+            "path": dyn.path.name,
+            "branch": dyn.branch,
+            "limits": self.limits.name,
+            "method": self.method,
+            "status": str(self.status),
+            "motion_time": self.motion_time,
+            "max_torque_ratio": c.max_torque_ratio,
+            "max_jerk_ratio": c.max_jerk_ratio,
+            "ratios": c.ratios,
+            "check_samples": c.samples,
+            "intervals": int(self.t.size - 1),
+            **_jsonable(self.info),
         }
 
     def to_csv(self, path, rate_hz: float | None = None) -> None:
@@ -215,16 +224,34 @@ class Trajectory:
 
     def save(self, path) -> None:
         """The nodes and diagnostics (NPZ), to be reloaded by :meth:`load` without a solve."""
-        np.savez(path, t=self.t, s=self.s, sd=self.sd, sdd=self.sdd, sddd=self.sddd,
-                 method=self.method, status=str(self.status),
-                 info=json.dumps(_jsonable(self.info), default=str))
+        np.savez(
+            path,
+            t=self.t,
+            s=self.s,
+            sd=self.sd,
+            sdd=self.sdd,
+            sddd=self.sddd,
+            method=self.method,
+            status=str(self.status),
+            info=json.dumps(_jsonable(self.info), default=str),
+        )
 
     @classmethod
     def load(cls, path, dynamics: PathDynamics, limits: Limits) -> Trajectory:
         """A trajectory saved by :meth:`save`, re-attached to its dynamics and limits."""
         z = np.load(path)
-        return cls(dynamics, limits, z["t"], z["s"], z["sd"], z["sdd"], z["sddd"],
-                   str(z["method"]), Status(str(z["status"])), json.loads(str(z["info"])))
+        return cls(
+            dynamics,
+            limits,
+            z["t"],
+            z["s"],
+            z["sd"],
+            z["sdd"],
+            z["sddd"],
+            str(z["method"]),
+            Status(str(z["status"])),
+            json.loads(str(z["info"])),
+        )
 
     def to_json(self, path) -> None:
         with open(path, "w") as fh:
@@ -236,9 +263,11 @@ def _limited(d: Samples, lim: Limits):
     yield "torque", d.torque, lim.torque_min, lim.torque_max
     if lim.has_jerk:
         yield "torque_rate", d.torque_rate, lim.jerk_min, lim.jerk_max
-    for name, values, bound in (("joint_velocity", d.qd, lim.velocity_max),
-                                ("joint_acceleration", d.qdd, lim.acceleration_max),
-                                ("joint_jerk", d.qddd, lim.joint_jerk_max)):
+    for name, values, bound in (
+        ("joint_velocity", d.qd, lim.velocity_max),
+        ("joint_acceleration", d.qdd, lim.acceleration_max),
+        ("joint_jerk", d.qddd, lim.joint_jerk_max),
+    ):
         if bound is not None:
             yield name, values, -bound, bound
 

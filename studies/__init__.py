@@ -2,5 +2,5 @@
 
 Installed as ``spctom_casadi.studies``; each module has ``TITLE`` and ``run(ctx) -> str``
 (a Markdown section) and runs alone as ``python -m spctom_casadi.studies.NAME [OUT]``;
-``spctom study NAME|all`` runs them through :mod:`spctom_casadi.studies_runner`.
+``spctom study NAME|all`` runs them through :mod:`spctom_casadi.studies.runner`.
 """

@@ -11,18 +11,25 @@ from functools import cache
 from pathlib import Path
 
 from spctom_casadi import Limits, PathDynamics, load_limits, load_path, load_robot, solvers
-from spctom_casadi.trajectory import PlanningError, Trajectory
+from spctom_casadi.errors import PlanningError
 
 # Thesis figures (REFERENCE.md section 7), keyed by (path, knots, limit set).
+from spctom_casadi.trajectory import Trajectory
+
 THESIS_PCTOM = {"parabolic": 1.72, "circular": 1.07, "line": 0.59}
 THESIS_SPCTOM = {
-    ("parabolic", 5, "medium"): 2.74, ("parabolic", 5, "high"): 1.91,
+    ("parabolic", 5, "medium"): 2.74,
+    ("parabolic", 5, "high"): 1.91,
     ("parabolic", 5, "low"): 3.92,
-    ("circular", 1, "medium"): 2.13, ("circular", 1, "high"): 1.57,
+    ("circular", 1, "medium"): 2.13,
+    ("circular", 1, "high"): 1.57,
     ("circular", 1, "low"): 2.90,
-    ("circular", 3, "medium"): 1.97, ("circular", 3, "high"): 1.29,
+    ("circular", 3, "medium"): 1.97,
+    ("circular", 3, "high"): 1.29,
     ("circular", 3, "low"): 2.72,
-    ("line", 3, "medium"): 0.735, ("line", 3, "high"): 0.70, ("line", 3, "low"): 1.5,
+    ("line", 3, "medium"): 0.735,
+    ("line", 3, "high"): 0.70,
+    ("line", 3, "low"): 1.5,
 }
 ROBOT_OF = {"parabolic": "elbow", "circular": "elbow", "line": "scorbot"}
 
@@ -45,7 +52,7 @@ class StudyContext:
 
     def figure(self, fig, name: str) -> str:
         """Save a figure; return the Markdown that embeds it (path relative to report.md)."""
-        from spctom_casadi import plots
+        from spctom_casadi.analysis import plots
 
         plots.save(fig, self.out / "figures" / f"{name}.png")
         import matplotlib.pyplot as plt
@@ -62,8 +69,9 @@ class StudyContext:
         (self.out / "tables" / f"{name}.md").write_text(md)
         return md
 
-    def solve(self, method: str, path: str, limits: str | None, scale: float = 1.0,
-              **kwargs) -> Trajectory | PlanningError:
+    def solve(
+        self, method: str, path: str, limits: str | None, scale: float = 1.0, **kwargs
+    ) -> Trajectory | PlanningError:
         """A solve, cached on disk by its arguments (studies share solutions)."""
         dyn, lim = problem(path), problem_limits(path, limits, scale)
         key = json.dumps([method, path, limits, scale, sorted(kwargs.items())], default=str)

@@ -23,12 +23,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+from spctom_casadi.studies.common import (
+    ROBOT_OF,
+    THESIS_SPCTOM,
+    StudyContext,
+    problem,
+    problem_limits,
+)
 
-from spctom_casadi.solvers.ftm_spline import normalizers, reference_pctom, solve_ftm
-from spctom_casadi.solvers.spline import PhaseSpline, SplineProblem
-from spctom_casadi.trajectory import PlanningError, Trajectory
-
-from .common import ROBOT_OF, THESIS_SPCTOM, StudyContext, problem, problem_limits
+from spctom_casadi.errors import PlanningError
+from spctom_casadi.solvers.ftm.method import normalizers, reference_pctom, solve_ftm
+from spctom_casadi.solvers.ftm.phase_spline import PhaseSpline, SplineProblem
+from spctom_casadi.trajectory import Trajectory
 
 TITLE = "The thesis's method (spline + FTM): grid sensitivity and Tables 4.4-4.7, 4.11"
 GRIDS, QUICK_GRIDS = (100, 300, 1000, 3000, 10000), (100, 300)
@@ -248,7 +254,7 @@ def _text(fixed: list[list], exact: float) -> str:
         f"sd ~ k s; with the jerk ends (sd ~ s^(2/3)) it goes from {jrk[lo]:.3f} s to "
         f"{jrk[hi]:.3f} s, converging to the integral {exact:.4f} s. The torque-rate ratio of "
         f"the literal steps ('linear') moves with the grid through the parasitic mode of A-10 "
-        f"(spctom_casadi.solvers.spline); the 'jerk' model starts without it.\n\n"
+        f"(spctom_casadi.solvers.ftm.phase_spline); the 'jerk' model starts without it.\n\n"
     )
 
 

@@ -31,11 +31,17 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullLocator
+from spctom_casadi.studies.common import (
+    ROBOT_OF,
+    THESIS_PCTOM,
+    THESIS_SPCTOM,
+    StudyContext,
+    main_for,
+)
 
-from spctom_casadi import plots
-from spctom_casadi.trajectory import PlanningError, Trajectory
-
-from .common import ROBOT_OF, THESIS_PCTOM, THESIS_SPCTOM, StudyContext, main_for
+from spctom_casadi.analysis import plots
+from spctom_casadi.errors import PlanningError
+from spctom_casadi.trajectory import Trajectory
 
 TITLE = "Convergence to the PCTOM as the jerk limits grow"
 PATHS = ("parabolic", "circular", "line")

@@ -6,8 +6,8 @@ import sys
 
 from spctom_casadi.studies.common import StudyContext, main_for
 
-from spctom_casadi import plots
-from spctom_casadi.trajectory import PlanningError
+from spctom_casadi.analysis import plots
+from spctom_casadi.errors import PlanningError
 
 TITLE = "Ipopt transcription: mesh convergence T(N)"
 GRIDS = (50, 100, 200, 400, 800, 1600)
@@ -24,9 +24,19 @@ def _rows(ctx: StudyContext, path: str, limits: str, grids) -> list[list]:
             continue
         info, T = r.info, r.motion_time
         change = None if last is None else (T - last) / T
-        rows.append([path, limits, N, T, change, info.get("ipopt_iterations"),
-                     info.get("build_seconds"), info.get("solve_seconds"),
-                     (r.check_result or r.check()).worst])
+        rows.append(
+            [
+                path,
+                limits,
+                N,
+                T,
+                change,
+                info.get("ipopt_iterations"),
+                info.get("build_seconds"),
+                info.get("solve_seconds"),
+                (r.check_result or r.check()).worst,
+            ]
+        )
         last = T
     return rows
 
@@ -44,21 +54,41 @@ def run(ctx: StudyContext) -> str:
     grids = QUICK_GRIDS if ctx.quick else GRIDS
     cases = CASES[-1:] if ctx.quick else CASES
     rows = [row for path, lim in cases for row in _rows(ctx, path, lim, grids)]
-    table = ctx.table("mesh_convergence", ["path", "limits", "N", "T [s]", "relative change",
-                                           "Ipopt iterations", "build [s]", "solve [s]",
-                                           "worst ratio"], rows)
+    table = ctx.table(
+        "mesh_convergence",
+        [
+            "path",
+            "limits",
+            "N",
+            "T [s]",
+            "relative change",
+            "Ipopt iterations",
+            "build [s]",
+            "solve [s]",
+            "worst ratio",
+        ],
+        rows,
+    )
     series = {}
     for p, lim in cases:
         ts = [r[3] if isinstance(r[3], float) else float("nan") for r in rows if r[0] == p]
         series[f"{p} {lim}"] = [t / ts[-1] for t in ts]
-    fig = plots.convergence(list(grids), series, 1.0, "intervals N",
-                            f"T(N) / T({grids[-1]})", reference_label=f"N = {grids[-1]}",
-                            title="Ipopt SPCTOM: motion time against the grid")
-    text = ("The motion time falls as the grid N is refined (a piecewise-constant pseudo-jerk "
-            "on a finer grid is a larger set of motions). Ratio of successive changes per "
-            f"path (2 means first order): {_orders(rows)}. Solve times include the dense "
-            "check. The NLP is built from mapped CasADi Functions (no Python loop over the "
-            "intervals), so its build time grows far slower than its solve time.")
+    fig = plots.convergence(
+        list(grids),
+        series,
+        1.0,
+        "intervals N",
+        f"T(N) / T({grids[-1]})",
+        reference_label=f"N = {grids[-1]}",
+        title="Ipopt SPCTOM: motion time against the grid",
+    )
+    text = (
+        "The motion time falls as the grid N is refined (a piecewise-constant pseudo-jerk "
+        "on a finer grid is a larger set of motions). Ratio of successive changes per "
+        f"path (2 means first order): {_orders(rows)}. Solve times include the dense "
+        "check. The NLP is built from mapped CasADi Functions (no Python loop over the "
+        "intervals), so its build time grows far slower than its solve time."
+    )
     return f"{table}\n{text}\n\n{ctx.figure(fig, 'mesh_convergence')}\n"
 
 

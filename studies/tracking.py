@@ -3,7 +3,8 @@
 Thesis 4.3 and Chapter 5 (Table 4.11, Fig. 4.16-4.26, Table 5.1): the PCTOM, the SPCTOM with
 jerk limits 1000, 100 and 10 N m/s (the thesis's 'high', 'medium', 'low' sets) and, from
 Chapter 5, 50 and 20 N m/s, and the thesis's 2.0 s quintic are each tracked by the independent
-joint PID of :mod:`spctom_casadi.simulate` (200 Hz, critically damped, 200 ms rise time, torque
+joint PID of :mod:`spctom_casadi.analysis.simulate` (200 Hz, critically damped, 200 ms rise time,
+torque
 saturating at 10 N m) on the SCORBOT model plus the friction the planner does not know
 (Coulomb 2 N m, viscous 0.2 N m s). SPCTOMs by Ipopt (:mod:`~spctom_casadi.solvers.
 transcription`) on N = 400 steps (100 in a quick run), PCTOM on 4000 intervals (1000).
@@ -24,12 +25,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from spctom_casadi.studies.common import StudyContext, main_for
 
-from spctom_casadi import plots
-from spctom_casadi.simulate import TrackingResult, simulate_tracking
-from spctom_casadi.trajectory import PlanningError, Trajectory
-
-from .common import StudyContext, main_for
+from spctom_casadi.analysis import plots
+from spctom_casadi.analysis.simulate import TrackingResult, simulate_tracking
+from spctom_casadi.errors import PlanningError
+from spctom_casadi.trajectory import Trajectory
 
 TITLE = "Tracking: PID-controlled SCORBOT with friction"
 PATH = "line"

@@ -4,8 +4,17 @@ import json
 
 from spctom_casadi.cli import main
 
-REPORT_KEYS = {"robot", "path", "limits", "method", "status", "motion_time",
-               "max_torque_ratio", "max_jerk_ratio", "solve_seconds"}
+REPORT_KEYS = {
+    "robot",
+    "path",
+    "limits",
+    "method",
+    "status",
+    "motion_time",
+    "max_torque_ratio",
+    "max_jerk_ratio",
+    "solve_seconds",
+}
 
 
 def test_models_lists_the_builtins(capsys):
@@ -16,8 +25,21 @@ def test_models_lists_the_builtins(capsys):
 
 def test_solve_pctom_writes_report_and_controller_rate_csv(tmp_path, capsys):
     js, cs = tmp_path / "r.json", tmp_path / "r.csv"
-    code = main(["solve", "--method", "pctom", "--path", "line", "--json", str(js),
-                 "--csv", str(cs), "--rate", "200"])
+    code = main(
+        [
+            "solve",
+            "--method",
+            "pctom",
+            "--path",
+            "line",
+            "--json",
+            str(js),
+            "--csv",
+            str(cs),
+            "--rate",
+            "200",
+        ]
+    )
     assert code == 0
     report = json.loads(js.read_text())
     assert set(report) >= REPORT_KEYS and report["switching_points"]

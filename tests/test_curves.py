@@ -1,4 +1,4 @@
-"""Tests for the velocity limit curves (spctom_casadi.curves): VLC (2.47), sdd bounds
+"""Tests for the velocity limit curves (spctom_casadi.problem.curves): VLC (2.47), sdd bounds
 (2.45-2.46), JL-VLC (2.53-2.56) and SMVLC (2.57), each against an independent computation."""
 
 import numpy as np
@@ -8,12 +8,12 @@ from spctom_casadi import (
     Coefficients,
     Limits,
     PathDynamics,
-    curves,
     load_limits,
     load_path,
     load_robot,
 )
-from spctom_casadi.limits import limit_ratio
+from spctom_casadi.problem import curves
+from spctom_casadi.problem.limits import limit_ratio
 
 S_CHECK = [0.0, 0.05, 0.3, 0.5, 0.62, 0.9, 1.0]
 

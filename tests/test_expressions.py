@@ -1,4 +1,4 @@
-"""Tests for the whitelisted expression parser in spctom_casadi.expressions."""
+"""Tests for the whitelisted expression parser in spctom_casadi.model.expressions."""
 
 import importlib.util
 import math
@@ -12,7 +12,7 @@ import pytest
 if importlib.util.find_spec("spctom_casadi") is None:  # running from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from spctom_casadi.expressions import (  # noqa: E402
+from spctom_casadi.model.expressions import (  # noqa: E402
     ExpressionError,
     parse_expression,
     parse_vector,
@@ -42,19 +42,31 @@ def constant(expr) -> float:
 
 
 FORMULAS = [
-    ("1.89*cos(q3) + 8.4455 + 2.4295*cos(2*q2)",
-     lambda q1, q2, q3: 1.89 * np.cos(q3) + 8.4455 + 2.4295 * np.cos(2 * q2)),
+    (
+        "1.89*cos(q3) + 8.4455 + 2.4295*cos(2*q2)",
+        lambda q1, q2, q3: 1.89 * np.cos(q3) + 8.4455 + 2.4295 * np.cos(2 * q2),
+    ),
     ("-q1^2 + 3*q2**2 - q3/2", lambda q1, q2, q3: -(q1**2) + 3 * q2**2 - q3 / 2),
-    ("sin(q1)*cos(q2) - tan(q3/4) + exp(-q1) * sqrt(q2^2 + 1)",
-     lambda q1, q2, q3: np.sin(q1) * np.cos(q2) - np.tan(q3 / 4)
-     + np.exp(-q1) * np.sqrt(q2**2 + 1)),
-    ("atan2(q2, q1) + atan(q3) + asin(q1/10) + acos(q2/10)",
-     lambda q1, q2, q3: np.arctan2(q2, q1) + np.arctan(q3) + np.arcsin(q1 / 10)
-     + np.arccos(q2 / 10)),
-    ("log(abs(q1) + 1) * pi - 1e-3*q3 + .5*q2 + 2.5E+1",
-     lambda q1, q2, q3: np.log(abs(q1) + 1) * np.pi - 1e-3 * q3 + 0.5 * q2 + 25.0),
-    ("((q1 + q2) * (q1 - q2)) / (1 + q3^2)^(1/2)",
-     lambda q1, q2, q3: (q1 + q2) * (q1 - q2) / np.sqrt(1 + q3**2)),
+    (
+        "sin(q1)*cos(q2) - tan(q3/4) + exp(-q1) * sqrt(q2^2 + 1)",
+        lambda q1, q2, q3: (
+            np.sin(q1) * np.cos(q2) - np.tan(q3 / 4) + np.exp(-q1) * np.sqrt(q2**2 + 1)
+        ),
+    ),
+    (
+        "atan2(q2, q1) + atan(q3) + asin(q1/10) + acos(q2/10)",
+        lambda q1, q2, q3: (
+            np.arctan2(q2, q1) + np.arctan(q3) + np.arcsin(q1 / 10) + np.arccos(q2 / 10)
+        ),
+    ),
+    (
+        "log(abs(q1) + 1) * pi - 1e-3*q3 + .5*q2 + 2.5E+1",
+        lambda q1, q2, q3: np.log(abs(q1) + 1) * np.pi - 1e-3 * q3 + 0.5 * q2 + 25.0,
+    ),
+    (
+        "((q1 + q2) * (q1 - q2)) / (1 + q3^2)^(1/2)",
+        lambda q1, q2, q3: (q1 + q2) * (q1 - q2) / np.sqrt(1 + q3**2),
+    ),
 ]
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import spctom_casadi as sc
-from spctom_casadi.robot import Friction
+from spctom_casadi.model.robot import Friction
 from spctom_casadi.solvers.pctom import solve_pctom
 from spctom_casadi.solvers.transcription import solve_ipopt
 
@@ -25,8 +25,12 @@ def test_transcription_plans_with_coulomb_and_viscous_friction(robot):
     # independent route: inverse dynamics plus the simulation's friction law (sign, not
     # sign(q')) along the plan's own q(t); equal wherever the joint moves (qd != 0)
     d = traj.dense()
-    tau = np.array([np.asarray(robot.inverse_dynamics(q, qd, qdd)).ravel()
-                    for q, qd, qdd in zip(d.q, d.qd, d.qdd, strict=True)])
+    tau = np.array(
+        [
+            np.asarray(robot.inverse_dynamics(q, qd, qdd)).ravel()
+            for q, qd, qdd in zip(d.q, d.qd, d.qdd, strict=True)
+        ]
+    )
     tau += robot.friction.torque(d.qd)
     moving = np.abs(d.qd) > 1e-9
     assert np.abs(tau - d.torque)[moving].max() <= 1e-9 * np.abs(tau).max()

@@ -1,4 +1,5 @@
-"""Tests for the Flexible Tolerance Method in spctom_casadi.optim.ftm (thesis Appendix A).
+"""Tests for the Flexible Tolerance Method in spctom_casadi.solvers.ftm.optimizer (thesis Appendix
+A).
 
 Tolerances. The FTM is a Nelder-Mead search: derivative-free, linearly convergent, and its
 polyhedron tends to stall where several constraints are active, which the restarts only partly
@@ -22,7 +23,7 @@ import pytest
 if importlib.util.find_spec("spctom_casadi") is None:  # running from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from spctom_casadi.optim.ftm import FTMResult, minimize_ftm  # noqa: E402
+from spctom_casadi.solvers.ftm.optimizer import FTMResult, minimize_ftm  # noqa: E402
 
 TOL = 1e-6  # the optimizer's default tol: final T(x) <= tol
 

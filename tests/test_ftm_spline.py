@@ -1,4 +1,4 @@
-"""Tests for the thesis's method, spline + FTM (spctom_casadi.solvers.ftm_spline), on the
+"""Tests for the thesis's method, spline + FTM (spctom_casadi.solvers.ftm.method), on the
 SCORBOT line (Table 4.11) with a short multi-start, against the thesis's time and the Ipopt
 transcription's; and its bad inputs."""
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from spctom_casadi import Limits, load_limits
-from spctom_casadi.solvers.ftm_spline import choose_knots, normalizers, solve_ftm
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.solvers.ftm.method import choose_knots, normalizers, solve_ftm
 from spctom_casadi.solvers.pctom import solve_pctom
 from spctom_casadi.solvers.transcription import solve_ipopt
-from spctom_casadi.trajectory import PlanningError, Status
 
 LINE_KNOTS = [0.25, 0.49, 0.75]  # the thesis's knots on the line (section 4.3)
 THESIS_LINE_MEDIUM = 0.735  # Table 4.11, 100 N m/s
@@ -110,7 +110,7 @@ def test_between_node_excess_is_backed_off(pd_line, monkeypatch):
     """A constraint evaluation that under-reports by 1 % (as a coarse grid would, between its
     nodes) makes the FTM optimum break the dense check by ~1 %: the limits are backed off by
     the measured excess and the last start re-run, and the result is certified."""
-    import spctom_casadi.solvers.ftm_spline as fs
+    import spctom_casadi.solvers.ftm.method as fs
 
     class Optimistic(fs.SplineProblem):
         def constraints(self, x):

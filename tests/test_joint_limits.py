@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import spctom_casadi as sc
-from spctom_casadi import curves
+from spctom_casadi.problem import curves
 from spctom_casadi.solvers.pctom import solve_pctom
 from spctom_casadi.solvers.transcription import solve_ipopt
 
@@ -52,10 +52,12 @@ def test_ipopt_with_joint_jerk_limits(parabolic):
 
 def test_limits_file_with_joint_limits(tmp_path):
     f = tmp_path / "arm.toml"
-    f.write_text('torque = [140, 140, 50]\nvelocity = [2, 2, 3]\nacceleration = [9, 9, 9]\n'
-                 '[jerk]\nfast = [500, 500, 100]\n')
+    f.write_text(
+        "torque = [140, 140, 50]\nvelocity = [2, 2, 3]\nacceleration = [9, 9, 9]\n"
+        "[jerk]\nfast = [500, 500, 100]\n"
+    )
     lim = sc.load_limits(f, "fast")
     assert lim.velocity_max.tolist() == [2, 2, 3] and lim.acceleration_max.tolist() == [9] * 3
-    f.write_text('torque = [140, 140, 50]\nvelocity = [2, -2, 3]\n')
+    f.write_text("torque = [140, 140, 50]\nvelocity = [2, -2, 3]\n")
     with pytest.raises(sc.ModelFileError, match="velocity_max"):
         sc.load_limits(f)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from spctom_casadi import Path, PathDynamics, PathError, Robot
-from spctom_casadi.joint_path import numerical_ik_path, waypoint_path
+from spctom_casadi.model.joint_path import numerical_ik_path, waypoint_path
 
 EPS = np.finfo(float).eps
 FIELDS = ("q", "dq", "ddq", "dddq")
@@ -271,7 +271,7 @@ def _arm_line(robot: Robot, start, direction) -> Path:
 
 
 def _ur5() -> Robot:
-    urdf = pytest.importorskip("spctom_casadi.urdf")
+    urdf = pytest.importorskip("spctom_casadi.model.urdf")
     if not UR5.is_file():
         pytest.skip("tests/data/ur5.urdf is missing")
     return urdf.load_urdf(UR5)

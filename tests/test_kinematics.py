@@ -11,7 +11,7 @@ import pytest
 from conftest import DENSE
 
 from spctom_casadi import Path, PathDynamics, PathError
-from spctom_casadi.branches import patch_radius
+from spctom_casadi.model.branches import patch_radius
 
 EPS = np.finfo(float).eps
 RNG = np.random.default_rng(7)

@@ -18,7 +18,7 @@ import pytest
 
 import spctom_casadi
 from spctom_casadi import Limits, ModelFileError, PathDynamics, PathError
-from spctom_casadi.model_files import (
+from spctom_casadi.model.files import (
     builtin_names,
     limit_set_names,
     load_limits,
@@ -337,7 +337,7 @@ def test_builtin_models_found_from_installed_package(tmp_path):
         "limits",
     }
     probe = (
-        "import spctom_casadi as p; from spctom_casadi.model_files import *; "
+        "import spctom_casadi as p; from spctom_casadi.model.files import *; "
         "print(p.__file__); print(load_robot('scorbot').source); "
         "print(load_path('circular').source); print(load_limits('elbow', 'high').name)"
     )

@@ -5,10 +5,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from spctom_casadi import Limits, PathDynamics, curves, load_limits, load_path, load_robot
-from spctom_casadi.limits import limit_ratio
+from spctom_casadi import Limits, PathDynamics, load_limits, load_path, load_robot
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem import curves
+from spctom_casadi.problem.limits import limit_ratio
 from spctom_casadi.solvers.pctom import _check_vlc, end_slopes, solve_pctom
-from spctom_casadi.trajectory import PlanningError, Status
 
 CASES = {"parabolic": ("elbow", 1.72), "circular": ("elbow", 1.07), "line": ("scorbot", 0.59)}
 # Table 4.3: the parabolic PCTOM's switching points (s, sd)

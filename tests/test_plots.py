@@ -1,4 +1,5 @@
-"""Tests for the figures in spctom_casadi.plots (thesis Fig. 2.2-2.4, 2.11, 3.3, 4.1, 4.21).
+"""Tests for the figures in spctom_casadi.analysis.plots (thesis Fig. 2.2-2.4, 2.11, 3.3, 4.1,
+4.21).
 
 The figures are checked through their artists: which lines exist (each carries a ``gid``),
 what data they hold and where the limits sit. Expected values come from the thesis's tables
@@ -21,8 +22,9 @@ import pytest
 if importlib.util.find_spec("spctom_casadi") is None:  # running from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from spctom_casadi import load_limits, plots  # noqa: E402
-from spctom_casadi.simulate import simulate_tracking  # noqa: E402
+from spctom_casadi import load_limits  # noqa: E402
+from spctom_casadi.analysis import plots  # noqa: E402
+from spctom_casadi.analysis.simulate import simulate_tracking  # noqa: E402
 from spctom_casadi.solvers.pctom import solve_pctom  # noqa: E402
 from spctom_casadi.solvers.quintic import solve_quintic  # noqa: E402
 
@@ -64,7 +66,8 @@ def dashed_levels(ax):
 def vlc_by_bisection(co, i, lim, iters=200):
     """Largest sd at s_i for which the per-joint sdd intervals of (2.42) still intersect.
 
-    Independent of spctom_casadi.curves: each joint gives A sdd in [lo - B x - G, hi - B x - G]
+    Independent of spctom_casadi.problem.curves: each joint gives A sdd in [lo - B x - G, hi - B x
+    - G]
     with x = sd^2; the feasible x form an interval (a projection of a polygon) that holds
     x = 0 on this path, so bisection on x finds its upper end.
     """

@@ -12,12 +12,12 @@ if importlib.util.find_spec("spctom_casadi") is None:  # running from a source c
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from spctom_casadi import load_limits  # noqa: E402
+from spctom_casadi.errors import PlanningError, Status  # noqa: E402
 from spctom_casadi.solvers.quintic import (  # noqa: E402
     quintic_profile,
     solve_quintic,
     stretch_to_limits,
 )
-from spctom_casadi.trajectory import PlanningError, Status  # noqa: E402
 
 LINE_LENGTH = math.hypot(0.3, 0.2)  # the line (4.5) moves 0.3 m in y and 0.2 m in z
 

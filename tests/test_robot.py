@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import CASES, DENSE
 
-from spctom_casadi.kinematics import DHRow, dh_forward
+from spctom_casadi.model.kinematics import DHRow, dh_forward
 
 sin, cos = np.sin, np.cos
 RNG = np.random.default_rng(20240611)

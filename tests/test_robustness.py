@@ -1,13 +1,19 @@
 """The robustness suite's promise (issue 8): every result is certified on a resampling
 denser than the solver's own, or a clear failure; zero silent violations."""
 
+import sys
+from pathlib import Path
+
 import pytest
 
-from spctom_casadi.robustness import METHODS, problems, run_one
+# the suite is a developer tool in benchmarks/ (it reads tests/data), not part of the library
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from robustness import METHODS, problems, run_one  # noqa: E402
 
 
-@pytest.mark.parametrize("problem", problems(quick=True)[:4] + problems(quick=True)[-2:],
-                         ids=lambda p: p.name)
+@pytest.mark.parametrize(
+    "problem", problems(quick=True)[:4] + problems(quick=True)[-2:], ids=lambda p: p.name
+)
 def test_no_silent_violation(problem):
     for method in METHODS:
         o = run_one(problem, method, quick=True)

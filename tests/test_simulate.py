@@ -1,4 +1,4 @@
-"""Tests for the tracking simulation (thesis 4.3, Table 5.1) in spctom_casadi.simulate."""
+"""Tests for the tracking simulation (thesis 4.3, Table 5.1) in spctom_casadi.analysis.simulate."""
 
 import importlib.util
 import math
@@ -13,7 +13,7 @@ if importlib.util.find_spec("spctom_casadi") is None:  # running from a source c
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from spctom_casadi import Robot, load_limits, load_robot  # noqa: E402
-from spctom_casadi.simulate import (  # noqa: E402
+from spctom_casadi.analysis.simulate import (  # noqa: E402
     RISE_FACTOR,
     PIDGains,
     run_loop,

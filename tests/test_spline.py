@@ -1,4 +1,5 @@
-"""Tests for the thesis's phase-plane spline and its motion (spctom_casadi.solvers.spline):
+"""Tests for the thesis's phase-plane spline and its motion
+(spctom_casadi.solvers.ftm.phase_spline):
 Chapter 3 and A-8..A-14, checked against independent computations (scipy's clamped spline,
 a time integration of the steps, a quadrature of integral ds / sd, the analytic growth of the
 motion time of a linear start, the dense check of Trajectory)."""
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from spctom_casadi import load_limits
-from spctom_casadi.solvers.spline import (
+from spctom_casadi.solvers.ftm.phase_spline import (
     Motion,
     PhaseSpline,
     SplineProblem,

@@ -1,4 +1,5 @@
-"""The studies of issue 7 (studies/curves.py, jerk_convergence.py, tracking.py), each run once in
+"""The studies of issue 7 (studies/limit_curves.py, jerk_convergence.py, tracking.py), each run
+once in
 quick mode into a temporary folder: the report has its tables and figures, and one physical
 property of the results holds, checked from the CSV tables the study writes."""
 
@@ -15,7 +16,8 @@ import pytest
 if importlib.util.find_spec("spctom_casadi") is None:  # running from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from spctom_casadi.studies import curves, jerk_convergence, tracking  # noqa: E402
+from spctom_casadi.studies import jerk_convergence, tracking
+from spctom_casadi.studies import limit_curves as curves  # noqa: E402
 from spctom_casadi.studies.common import StudyContext  # noqa: E402
 
 

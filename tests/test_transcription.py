@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import spctom_casadi as sc
+from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.solvers.quintic import quintic_trajectory
 from spctom_casadi.solvers.transcription import Transcription, coefficient_function, solve_ipopt
-from spctom_casadi.trajectory import PlanningError, Status
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +65,10 @@ def test_resolve_with_new_limits_reuses_the_solver(parabolic):
 
 def test_answer_does_not_depend_on_the_guess(line):
     limits = sc.load_limits("scorbot", "medium")
-    times = [Transcription(line, 60).solve(limits, quintic_trajectory(line, limits, T))
-             .motion_time for T in (2.0, 5.0)]
+    times = [
+        Transcription(line, 60).solve(limits, quintic_trajectory(line, limits, T)).motion_time
+        for T in (2.0, 5.0)
+    ]
     times.append(solve_ipopt(line, limits, intervals=60, guess="pctom").motion_time)
     # Ipopt converges to 1e-9; distinct local optima would differ by percent, not 1e-6
     assert max(times) - min(times) <= 1e-6 * min(times)
@@ -101,8 +103,12 @@ def test_nlp_jacobian_matches_finite_differences(line):
     g = tr.constraints
     J = np.asarray(ca.Function("J", [tr.w, tr.p], [ca.jacobian(tr.g, tr.w)])(w, p))
     h = 1e-6
-    fd = np.column_stack([(np.asarray(g(w + h * e, p)) - np.asarray(g(w - h * e, p))).ravel()
-                          / (2 * h) for e in np.eye(w.size)])
+    fd = np.column_stack(
+        [
+            (np.asarray(g(w + h * e, p)) - np.asarray(g(w - h * e, p))).ravel() / (2 * h)
+            for e in np.eye(w.size)
+        ]
+    )
     # central differences: truncation h^2 |g'''| and round-off eps |g| / h, both < 1e-5
     assert np.abs(J - fd).max() <= 1e-5 * max(1.0, np.abs(J).max())
 
@@ -113,7 +119,8 @@ def test_no_motion_below_max_time_is_reported_infeasible(parabolic):
     with pytest.raises(PlanningError) as err:
         # half the PCTOM time: no motion exists (PCTOM 1.72 s is the lower bound)
         Transcription(parabolic, 40, ipopt_options={"ipopt.max_iter": 150}).solve(
-            limits, guess, max_time=0.86)
+            limits, guess, max_time=0.86
+        )
     assert err.value.status in (Status.INFEASIBLE, Status.NOT_CONVERGED)
     assert "Ipopt" in err.value.message
 
@@ -139,8 +146,9 @@ def test_tends_to_the_pctom_and_never_beats_it(parabolic):
     high = sc.load_limits("elbow", "high")
     # The PCTOM time converges first order in ds, from above (benchmarks/bench_pctom.py):
     # Richardson-extrapolate 2000 and 4000 intervals for the lower bound.
-    t2, t4 = (solve_pctom(parabolic, high.torque_only(), n_grid=n).motion_time
-              for n in (2000, 4000))
+    t2, t4 = (
+        solve_pctom(parabolic, high.torque_only(), n_grid=n).motion_time for n in (2000, 4000)
+    )
     t_pctom = 2 * t4 - t2
     tr = Transcription(parabolic, 400)
     guess = solve_pctom(parabolic, high.torque_only(), n_grid=400)
@@ -163,8 +171,12 @@ def test_nlp_hessian_matches_finite_differences(line):
     grad = ca.Function("dL", [tr.w, tr.p], [ca.gradient(L, tr.w)])
     H = np.asarray(ca.Function("H", [tr.w, tr.p], [ca.hessian(L, tr.w)[0]])(w, p))
     h = 1e-6
-    fd = np.column_stack([(np.asarray(grad(w + h * e, p)) - np.asarray(grad(w - h * e, p)))
-                          .ravel() / (2 * h) for e in np.eye(w.size)])
+    fd = np.column_stack(
+        [
+            (np.asarray(grad(w + h * e, p)) - np.asarray(grad(w - h * e, p))).ravel() / (2 * h)
+            for e in np.eye(w.size)
+        ]
+    )
     # central differences of the exact gradient: truncation and round-off both < 1e-5
     assert np.abs(H - fd).max() <= 1e-5 * max(1.0, np.abs(H).max())
     assert np.allclose(H, H.T)

@@ -1,4 +1,4 @@
-"""Robots from URDF files (spctom_casadi.urdf), checked against independent computations.
+"""Robots from URDF files (spctom_casadi.model.urdf), checked against independent computations.
 
 - the planar 2-link arm (tests/data/planar2.urdf) against the textbook M and G written here;
 - the UR5-like arm (tests/data/ur5.urdf): FK against the standard-DH product of the UR5 DH
@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 
 from spctom_casadi import PathDynamics, load_robot
-from spctom_casadi.limits import Limits
-from spctom_casadi.path import JointPath
+from spctom_casadi.model.joint_path import JointPath
+from spctom_casadi.model.urdf import URDFError, URDFWarning, load_urdf, parse_urdf, urdf_limits
+from spctom_casadi.problem.limits import Limits
 from spctom_casadi.solvers.pctom import solve_pctom
 from spctom_casadi.solvers.transcription import solve_ipopt
-from spctom_casadi.urdf import URDFError, URDFWarning, load_urdf, parse_urdf, urdf_limits
 
 DATA = FsPath(__file__).parent / "data"
 UR5, PLANAR = DATA / "ur5.urdf", DATA / "planar2.urdf"

@@ -17,19 +17,19 @@ def solve(method: str, dynamics, limits, **options):
       is given, else the fastest quintic within the limits, :func:`.quintic.stretch_to_limits`.
     """
     if method == "pctom":
-        from .pctom import solve_pctom
+        from spctom_casadi.solvers.pctom import solve_pctom
 
         return solve_pctom(dynamics, limits.without_rates(), **options)
     if method == "ipopt":
-        from .transcription import solve_ipopt
+        from spctom_casadi.solvers.transcription import solve_ipopt
 
         return solve_ipopt(dynamics, limits, **options)
     if method == "ftm":
-        from .ftm_spline import solve_ftm
+        from spctom_casadi.solvers.ftm.method import solve_ftm
 
         return solve_ftm(dynamics, limits, **options)
     if method == "quintic":
-        from .quintic import solve_quintic, stretch_to_limits
+        from spctom_casadi.solvers.quintic import solve_quintic, stretch_to_limits
 
         if {"duration", "v_max", "a_max"} & set(options):
             return solve_quintic(dynamics, limits, **options)

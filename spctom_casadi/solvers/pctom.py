@@ -46,11 +46,12 @@ import time
 
 import numpy as np
 
-from .. import curves
-from ..constraints import Rows, linear_in_x, second_order
-from ..dynamics import Coefficients, PathDynamics
-from ..limits import Limits
-from ..trajectory import PlanningError, Status, Trajectory
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem import curves
+from spctom_casadi.problem.constraints import Rows, linear_in_x, second_order
+from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
+from spctom_casadi.problem.limits import Limits
+from spctom_casadi.trajectory import Trajectory
 
 METHOD = "pctom"
 

@@ -30,10 +30,11 @@ import time
 
 import numpy as np
 
-from .. import constraints
-from ..dynamics import PathDynamics
-from ..limits import Limits, limit_ratio
-from ..trajectory import PlanningError, Status, Trajectory
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem import constraints
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.trajectory import Trajectory
 
 PEAK_VELOCITY = 15.0 / 8.0  # max s'(u) (4.8)
 PEAK_ACCELERATION = 5.77  # max |s''(u)| = 10/sqrt(3) = 5.7735, rounded as in (4.9)

@@ -27,10 +27,16 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from ..constraints import second_order, second_order_bounds, third_order, third_order_bounds
-from ..dynamics import PathDynamics
-from ..limits import Limits
-from ..trajectory import PlanningError, Status, Trajectory
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem.constraints import (
+    second_order,
+    second_order_bounds,
+    third_order,
+    third_order_bounds,
+)
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits
+from spctom_casadi.trajectory import Trajectory
 
 FAIL_STATUS = {
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
@@ -43,7 +49,8 @@ def coefficient_function(
     dyn: PathDynamics, limits: Limits, kind: str = "spline", knots: int = 2001
 ) -> ca.Function:
     """s -> (K2, K3): the coefficients of every second-order row (r2 x 4: P, Q, R, S) and
-    third-order row (r3 x 6: a, b, c, d, e, f) of :mod:`spctom_casadi.constraints` for the kinds of
+    third-order row (r3 x 6: a, b, c, d, e, f) of :mod:`spctom_casadi.problem.constraints` for the
+    kinds of
     limit in ``limits``; the exact Function, or its cubic B-spline on ``knots``.
 
     Decision: the default is the spline through the exact values on a fine grid. The exact
@@ -338,11 +345,11 @@ def initial_guess(dynamics: PathDynamics, limits: Limits, guess) -> Trajectory:
     if isinstance(guess, Trajectory):
         return guess
     if guess == "quintic":
-        from .quintic import stretch_to_limits
+        from spctom_casadi.solvers.quintic import stretch_to_limits
 
         return stretch_to_limits(dynamics, limits)
     if guess == "pctom":
-        from .pctom import solve_pctom
+        from spctom_casadi.solvers.pctom import solve_pctom
 
         return solve_pctom(dynamics, limits.without_rates())
     raise ValueError(f"guess must be 'quintic', 'pctom' or a Trajectory, got {guess!r}")

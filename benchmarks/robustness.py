@@ -7,7 +7,7 @@ the three robots (elbow, SCORBOT, the UR5-like URDF of the tests), a near-singul
 the elbow's base axis, the circle that touches the workspace boundary, and a statically
 infeasible case (torque limits below gravity) that must fail cleanly.
 
-    python -m spctom_casadi.robustness [--quick] [--out benchmarks/robustness_results]
+    python benchmarks/robustness.py [--quick] [--out benchmarks/robustness_results]
 """
 
 from __future__ import annotations
@@ -22,15 +22,15 @@ from pathlib import Path as FsPath
 import casadi as ca
 import numpy as np
 
-from . import solvers
-from .dynamics import PathDynamics
-from .joint_path import waypoint_path
-from .limits import Limits
-from .model_files import load_limits, load_path, load_robot
-from .path import Path
-from .trajectory import PlanningError
+from spctom_casadi import solvers
+from spctom_casadi.errors import PlanningError
+from spctom_casadi.model.files import load_limits, load_path, load_robot
+from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.model.path import Path
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits
 
-UR5 = FsPath(__file__).resolve().parents[1] / "tests" / "data" / "ur5.urdf"
+UR5 = FsPath(__file__).resolve().parents[1] / "tests" / "data" / "ur5.urdf"  # a checkout tool
 
 
 @dataclass
@@ -52,8 +52,7 @@ class Outcome:
 
     @property
     def silent_violation(self) -> bool:
-        return self.status == "success" and (self.worst_ratio is None or
-                                             self.worst_ratio > 1.001)
+        return self.status == "success" and (self.worst_ratio is None or self.worst_ratio > 1.001)
 
 
 def _thesis(path: str, limits: str, scale: float = 1.0):
@@ -61,7 +60,9 @@ def _thesis(path: str, limits: str, scale: float = 1.0):
         robot = {"line": "scorbot"}.get(path, "elbow")
         lim = load_limits(robot, limits)
         return PathDynamics(load_robot(robot), load_path(path)), (
-            lim.scale_jerk(scale) if scale != 1 else lim)
+            lim.scale_jerk(scale) if scale != 1 else lim
+        )
+
     return build
 
 
@@ -69,8 +70,11 @@ def _random_joint_path(robot_name: str, seed: int, spread: float = 0.6):
     def build():
         robot = load_robot(UR5 if robot_name == "ur5" else robot_name)
         rng = np.random.default_rng(seed)
-        nominal = {"elbow": [0.0, 0.6, -1.4], "scorbot": [0.0, -0.7, 1.6],
-                   "ur5": [0.0, -1.6, 1.2, -1.2, -1.5, 0.0]}[robot_name]
+        nominal = {
+            "elbow": [0.0, 0.6, -1.4],
+            "scorbot": [0.0, -0.7, 1.6],
+            "ur5": [0.0, -1.6, 1.2, -1.2, -1.5, 0.0],
+        }[robot_name]
         waypoints = np.asarray(nominal) + spread * rng.standard_normal((4, robot.n))
         path = waypoint_path(f"random-{robot_name}-{seed}", waypoints)
         if robot_name == "ur5":
@@ -78,14 +82,17 @@ def _random_joint_path(robot_name: str, seed: int, spread: float = 0.6):
         else:
             torque = load_limits(robot_name).torque_max
         return PathDynamics(robot, path), Limits.symmetric(torque, 10 * torque, name="10x")
+
     return build
 
 
 def _near_axis():
     """A line passing 2 cm from the elbow's base axis: q1 turns fast but finitely."""
+
     def build():
         path = Path("near-axis", lambda s: ca.vertcat(0.02, 0.6 * s - 0.3, 0.4))
         return PathDynamics(load_robot("elbow"), path), load_limits("elbow", "medium")
+
     return build
 
 
@@ -94,16 +101,19 @@ def _gravity_too_heavy():
         lim = load_limits("elbow", "medium")
         weak = Limits.symmetric(0.2 * lim.torque_max, lim.jerk_max, name="weak")
         return PathDynamics(load_robot("elbow"), load_path("parabolic")), weak
+
     return build
 
 
 def problems(quick: bool = False) -> list[Problem]:
-    probs = [Problem("parabolic-low", _thesis("parabolic", "low")),
-             Problem("circular-high", _thesis("circular", "high")),
-             Problem("line-medium", _thesis("line", "medium")),
-             Problem("parabolic-high-x100", _thesis("parabolic", "high", 100.0)),
-             Problem("near-axis-medium", _near_axis()),
-             Problem("gravity-too-heavy", _gravity_too_heavy(), expect_failure=True)]
+    probs = [
+        Problem("parabolic-low", _thesis("parabolic", "low")),
+        Problem("circular-high", _thesis("circular", "high")),
+        Problem("line-medium", _thesis("line", "medium")),
+        Problem("parabolic-high-x100", _thesis("parabolic", "high", 100.0)),
+        Problem("near-axis-medium", _near_axis()),
+        Problem("gravity-too-heavy", _gravity_too_heavy(), expect_failure=True),
+    ]
     seeds = range(1) if quick else range(3)
     robots = ("elbow", "scorbot") if quick or not UR5.exists() else ("elbow", "scorbot", "ur5")
     probs += [Problem(f"random-{r}-{k}", _random_joint_path(r, k)) for r in robots for k in seeds]
@@ -111,8 +121,10 @@ def problems(quick: bool = False) -> list[Problem]:
 
 
 def _solve(method: str, dyn: PathDynamics, limits: Limits, quick: bool):
-    options = {"pctom": {"n_grid": 300 if quick else 1000},
-               "ipopt": {"intervals": 60 if quick else 200}}.get(method, {})
+    options = {
+        "pctom": {"n_grid": 300 if quick else 1000},
+        "ipopt": {"intervals": 60 if quick else 200},
+    }.get(method, {})
     return solvers.solve(method, dyn, limits, **options)
 
 
@@ -124,8 +136,9 @@ def run_one(problem: Problem, method: str, quick: bool = False) -> Outcome:
         traj = _solve(method, dyn, limits, quick)
     except (PlanningError, ValueError) as err:
         status = getattr(err, "status", "error")
-        return Outcome(problem.name, method, str(status), None, None,
-                       time.perf_counter() - t0, str(err)[:120])
+        return Outcome(
+            problem.name, method, str(status), None, None, time.perf_counter() - t0, str(err)[:120]
+        )
     seconds = time.perf_counter() - t0
     check = traj.check(per_interval=32)
     return Outcome(problem.name, method, str(traj.status), traj.motion_time, check.worst, seconds)
@@ -139,9 +152,11 @@ def run_suite(quick: bool = False, progress=print) -> list[Outcome]:
     for p in problems(quick):
         for m in METHODS:
             o = run_one(p, m, quick)
-            progress(f"{o.problem:<22} {o.method:<8} {o.status:<16} "
-                     f"T={o.motion_time if o.motion_time is None else round(o.motion_time, 4)}"
-                     f" worst={o.worst_ratio} ({o.seconds:.1f} s) {o.message}")
+            progress(
+                f"{o.problem:<22} {o.method:<8} {o.status:<16} "
+                f"T={o.motion_time if o.motion_time is None else round(o.motion_time, 4)}"
+                f" worst={o.worst_ratio} ({o.seconds:.1f} s) {o.message}"
+            )
             out.append(o)
     return out
 
@@ -149,8 +164,18 @@ def run_suite(quick: bool = False, progress=print) -> list[Outcome]:
 def write_table(outcomes: list[Outcome], stem: FsPath) -> None:
     """The committed results table (Markdown and CSV) that a change is compared against."""
     head = ["problem", "method", "status", "motion_time", "worst_ratio", "seconds", "message"]
-    rows = [[o.problem, o.method, o.status, o.motion_time, o.worst_ratio, round(o.seconds, 2),
-             o.message] for o in outcomes]
+    rows = [
+        [
+            o.problem,
+            o.method,
+            o.status,
+            o.motion_time,
+            o.worst_ratio,
+            round(o.seconds, 2),
+            o.message,
+        ]
+        for o in outcomes
+    ]
     stem.parent.mkdir(parents=True, exist_ok=True)
     with open(stem.with_suffix(".csv"), "w", newline="") as fh:
         csv.writer(fh).writerows([head, *rows])
@@ -166,15 +191,18 @@ def _cell(v) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="benchmarks/robustness_results")
     args = ap.parse_args()
     outcomes = run_suite(args.quick)
     write_table(outcomes, FsPath(args.out))
-    print(f"wrote {args.out}.md / .csv; silent violations: "
-          f"{sum(o.silent_violation for o in outcomes)}")
+    print(
+        f"wrote {args.out}.md / .csv; silent violations: "
+        f"{sum(o.silent_violation for o in outcomes)}"
+    )
 
 
 if __name__ == "__main__":

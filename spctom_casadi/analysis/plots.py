@@ -29,9 +29,9 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from . import curves
-from .limits import Limits, limit_ratio
-from .trajectory import Trajectory
+from spctom_casadi.problem import curves
+from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.trajectory import Trajectory
 
 DPI = 150
 METHOD_COLORS = {"pctom": "#d62728", "ipopt": "#1f77b4", "ftm": "#2ca02c", "quintic": "#9467bd"}
@@ -210,8 +210,15 @@ def phase_plane(
         # the bang-bang PCTOM is the lower bound others approach: thin and on top, so a close
         # SPCTOM does not hide it
         pc = tr.method == "pctom"
-        ax.plot(d.s, d.sd, color=color, lw=1.2 if pc else 2.0, zorder=4 if pc else 2,
-                label=label, gid="trajectory")
+        ax.plot(
+            d.s,
+            d.sd,
+            color=color,
+            lw=1.2 if pc else 2.0,
+            zorder=4 if pc else 2,
+            label=label,
+            gid="trajectory",
+        )
         fastest = max(fastest, float(np.max(d.sd)))
         _phase_points(ax, tr, color, switching_points, knots)
     title = f"Phase plane: {_case(trajs)}, {', '.join(t.method for t in trajs)}"
@@ -413,7 +420,8 @@ def _raw_rates(ax: Axes, t, rates, lim: Limits) -> None:
 def tracking(results, *, title: str | None = None) -> Figure:
     """Desired vs simulated joint angles and the Cartesian tracking error (thesis Fig. 4.21).
 
-    ``results``: one :class:`~spctom_casadi.simulate.TrackingResult` or a list (one colour per
+    ``results``: one :class:`~spctom_casadi.analysis.simulate.TrackingResult` or a list (one colour
+    per
     method). Uses its ``t`` [s], ``q_des`` and ``q`` (K+1, n) [rad], ``cartesian_error``
     (K+1,) [m] and, when present, ``path_error`` (the tool's distance to the path [m]),
     ``method``, ``motion_time`` (the end of the plan: a dotted vertical line) and ``gains``.

@@ -9,7 +9,7 @@ the width of the admissible sdd interval:
 - jerk only (Fig. 2.8): [sdd_min_J, sdd_max_J] (2.53-2.54), vanishing on the JL-VLC;
 - both (Fig. 2.10): the intersection (2.58), vanishing on the SMVLC.
 
-Every curve comes from :mod:`spctom_casadi.curves` (exact elimination, no sampling in sdd).
+Every curve comes from :mod:`spctom_casadi.problem.curves` (exact elimination, no sampling in sdd).
 """
 
 from __future__ import annotations
@@ -21,11 +21,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
+from spctom_casadi.studies.common import StudyContext, main_for, problem, problem_limits
 
-from spctom_casadi import curves
-from spctom_casadi.plots import CURVE_COLORS, LIMIT, limits_text
-
-from .common import StudyContext, main_for, problem, problem_limits
+from spctom_casadi.analysis.plots import CURVE_COLORS, LIMIT, limits_text
+from spctom_casadi.problem import curves
 
 TITLE = "Path and model: velocity limit curves"
 SETS = ("medium", "high", "low")
@@ -124,7 +123,7 @@ def curves_figure(all_curves: list[LimitCurves]) -> Figure:
 def sdd_interval(co, sd: np.ndarray, lim, kind: str) -> tuple[np.ndarray, np.ndarray]:
     """Admissible sdd at (s, sd) pairs: 'torque' (2.45-2.46), 'jerk' (2.53-2.54) or 'both'
     (2.58). The jerk interval is the Fourier-Motzkin elimination of sddd from (2.48) in
-    :mod:`spctom_casadi.curves` (its private helper: curves has no public call for it)."""
+    :mod:`spctom_casadi.problem.curves` (its private helper: curves has no public call for it)."""
     t_lo, t_hi = curves.sdd_bounds(co, sd, lim)
     if kind == "torque":
         return t_lo, t_hi

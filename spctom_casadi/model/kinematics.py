@@ -4,7 +4,7 @@ kinematics of the "elbow" arm class (a base yaw joint, then two parallel pitch j
 Both robots of the thesis are of this class: the elbow manipulator of Appendix B.1 and the
 SCORBOT ER VII of Table 4.8. Their inverse kinematics has one square root whose radicand
 vanishes where the arm is fully stretched; the smooth crossing of that boundary (REFERENCE.md
-section 5) is handled by :mod:`spctom_casadi.branches`, which builds the signed root along a
+section 5) is handled by :mod:`spctom_casadi.model.branches`, which builds the signed root along a
 path and hands it to :meth:`ElbowIK.solve`.
 """
 

@@ -6,7 +6,7 @@ with fixed or mimic joints, while the mass matrix and gravity of a serial chain 
 lines. The file is parsed with the standard library's ``xml.etree.ElementTree``.
 
 Dynamics, the terms of (B-1) (the Christoffel symbols (B-8) then come from M by AD in
-:class:`~spctom_casadi.robot.Robot`)::
+:class:`~spctom_casadi.model.robot.Robot`)::
 
     M(q) = sum_k  m_k J_vk^T J_vk + J_wk^T R_k I_k R_k^T J_wk,     G(q) = -sum_k m_k J_vk^T g
 
@@ -45,9 +45,9 @@ from pathlib import Path as FsPath
 import casadi as ca
 import numpy as np
 
-from .limits import Limits
-from .model_files import ModelFileError
-from .robot import Robot
+from spctom_casadi.errors import ModelFileError
+from spctom_casadi.model.robot import Robot
+from spctom_casadi.problem.limits import Limits
 
 MOVING = ("revolute", "continuous", "prismatic")
 KNOWN = (*MOVING, "fixed", "floating", "planar")

@@ -18,9 +18,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .branches import PathError, Touch, find_touches, signed_root
-from .path import JointPath, Path
-from .robot import Robot
+from spctom_casadi.errors import PathError
+from spctom_casadi.model.branches import Touch, find_touches, signed_root
+from spctom_casadi.model.joint_path import JointPath
+from spctom_casadi.model.path import Path
+from spctom_casadi.model.robot import Robot
 
 FIELDS = ("q", "dq", "ddq", "dddq", "A", "B", "Cg", "a", "b", "c", "d", "Fc", "Fv", "dFv")
 
@@ -59,8 +61,14 @@ class Coefficients:
         """Tdot = a sddd + b sd sdd + c sd^3 + d sd (2.31) (+ Fv sdd + dFv sd^2, the viscous
         friction's rate; a Coulomb step where q' changes sign has no finite rate)."""
         sd, sdd, sddd = (np.asarray(x)[:, None] for x in (sd, sdd, sddd))
-        return (self.a * sddd + self.b * sd * sdd + self.c * sd**3 + self.d * sd
-                + self.Fv * sdd + self.dFv * sd**2)
+        return (
+            self.a * sddd
+            + self.b * sd * sdd
+            + self.c * sd**3
+            + self.d * sd
+            + self.Fv * sdd
+            + self.dFv * sd**2
+        )
 
 
 class PathDynamics:
@@ -76,13 +84,21 @@ class PathDynamics:
     sd^2) and say so; the transcription can.
     """
 
-    def __init__(self, robot: Robot, path: Path | JointPath, branch: str | None = None,
-                 max_joint_rate: float = 1e3, plan_friction: bool = False) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        path: Path | JointPath,
+        branch: str | None = None,
+        max_joint_rate: float = 1e3,
+        plan_friction: bool = False,
+    ) -> None:
         self.robot, self.path = robot, path
         self.branch = branch or path.branch or robot.default_branch
         if robot.elbow is not None and self.branch not in robot.branches:
-            raise ValueError(f"unknown IK branch {self.branch!r} for robot {robot.name!r}; "
-                             f"choose one of {tuple(robot.branches)}")
+            raise ValueError(
+                f"unknown IK branch {self.branch!r} for robot {robot.name!r}; "
+                f"choose one of {tuple(robot.branches)}"
+            )
         self.n = robot.n
         self.s = ca.SX.sym("s")
         self.touches: list[Touch] = []
@@ -91,8 +107,9 @@ class PathDynamics:
             raise ValueError(f"robot {robot.name!r} has no friction parameters to plan with")
         self.plan_friction = plan_friction
         exprs = self._expressions(self.q_expr)
-        self.function = ca.Function("path_dynamics", [self.s], exprs, ["s"], list(FIELDS),
-                                    {"cse": True})
+        self.function = ca.Function(
+            "path_dynamics", [self.s], exprs, ["s"], list(FIELDS), {"cse": True}
+        )
         self._mapped: dict[int, ca.Function] = {}
         self._check_joint_rates(max_joint_rate)
 
@@ -100,9 +117,11 @@ class PathDynamics:
         if isinstance(self.path, JointPath):
             q = self.path.q(self.s)
             if q.numel() != self.robot.n:
-                raise ValueError(f"{self.path.source}: joint path {self.path.name!r} has "
-                                 f"{q.numel()} joints, robot {self.robot.name!r} has "
-                                 f"{self.robot.n}")
+                raise ValueError(
+                    f"{self.path.source}: joint path {self.path.name!r} has "
+                    f"{q.numel()} joints, robot {self.robot.name!r} has "
+                    f"{self.robot.n}"
+                )
             return q
         r = self.path.r(self.s)
         elbow = self.robot.elbow
@@ -111,7 +130,8 @@ class PathDynamics:
                 raise ValueError(
                     f"robot {self.robot.name!r} has no inverse kinematics for the Cartesian "
                     f"path {self.path.name!r}: give a JointPath, or build one with "
-                    "spctom_casadi.joint_path.numerical_ik_path")
+                    "spctom_casadi.model.joint_path.numerical_ik_path"
+                )
             return ca.vec(self.robot.ik(r, self.branch))
         source = f"{self.path.source} ({self.path.name} on {self.robot.name})"
         h = elbow.radicand(r)

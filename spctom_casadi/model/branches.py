@@ -22,9 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-
-class PathError(ValueError):
-    """A path that the robot cannot follow, with the s where it fails."""
+from spctom_casadi.errors import PathError
 
 
 @dataclass(frozen=True)
@@ -35,16 +33,26 @@ class Touch:
     taylor: tuple[float, ...]  # h^(k)(s*) / k!, k = 0 .. order
 
 
-def find_touches(h: ca.SX, s: ca.SX, *, samples: int = 4001, tol: float = 1e-9,
-                 order: int = 16, source: str = "path") -> list[Touch]:
+def find_touches(
+    h: ca.SX,
+    s: ca.SX,
+    *,
+    samples: int = 4001,
+    tol: float = 1e-9,
+    order: int = 16,
+    source: str = "path",
+) -> list[Touch]:
     """Locate double roots of h(s) in (0, 1); raise PathError where h < 0 (out of reach)."""
     hf = ca.Function("h", [s], [h])
     grid = np.linspace(0.0, 1.0, samples)
     vals = np.asarray(hf.map(samples)(grid)).ravel()
     scale = max(float(np.max(np.abs(vals))), 1e-12)
     _raise_if_unreachable(grid, vals, -tol * scale, source)
-    candidates = [i for i in range(1, samples - 1) if vals[i] <= vals[i - 1]
-                  and vals[i] < vals[i + 1] and vals[i] < 1e-3 * scale]
+    candidates = [
+        i
+        for i in range(1, samples - 1)
+        if vals[i] <= vals[i - 1] and vals[i] < vals[i + 1] and vals[i] < 1e-3 * scale
+    ]
     if not candidates:
         return []
     derivs = [h]

@@ -44,8 +44,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .robot import Robot
-from .trajectory import Trajectory
+from spctom_casadi.model.robot import Robot
+from spctom_casadi.trajectory import Trajectory
 
 RISE_FACTOR = 3.3579  # wn * t_r (10-90 %) of the critically damped step 1 - (1 + x) exp(-x)
 INTEGRAL_RATIO = 0.01  # Ki = INTEGRAL_RATIO * J wn^3

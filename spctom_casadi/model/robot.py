@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .kinematics import ElbowIK
+from spctom_casadi.model.kinematics import ElbowIK
 
 Expr = ca.SX
 
@@ -37,9 +37,9 @@ class Robot:
 
     ``mass_matrix`` and ``gravity`` map a CasADi SX joint vector to SX expressions, so a robot
     can be written in Python (``Robot("mine", 2, lambda q: ..., lambda q: ...)``) or loaded
-    from a data file (:mod:`spctom_casadi.model_files`). ``ik(r, branch, root)`` returns the
+    from a data file (:mod:`spctom_casadi.model.files`). ``ik(r, branch, root)`` returns the
     joint vector for a Cartesian point; ``root`` lets a path supply the smooth signed root at
-    a workspace-boundary touch (see :mod:`spctom_casadi.branches`); ``elbow``, when given, is
+    a workspace-boundary touch (see :mod:`spctom_casadi.model.branches`); ``elbow``, when given, is
     the closed-form geometry behind ``ik``, which lets a path cross the reach boundary.
     """
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .limits import Limits
+from spctom_casadi.problem.limits import Limits
 
 
 @dataclass
@@ -53,8 +53,10 @@ def _zeros_like(x, symbolic: bool):
 def second_order_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """(lo, hi, names) of the second-order rows, in the order of :func:`second_order`."""
     lo, hi, names = [limits.torque_min], [limits.torque_max], ["torque"] * limits.n
-    for name, bound, power in (("joint_acceleration", limits.acceleration_max, 1),
-                               ("joint_velocity", limits.velocity_max, 2)):
+    for name, bound, power in (
+        ("joint_acceleration", limits.acceleration_max, 1),
+        ("joint_velocity", limits.velocity_max, 2),
+    ):
         if bound is not None:
             lo, hi = lo + [-(bound**power)], hi + [bound**power]
             names += [name] * limits.n
@@ -116,7 +118,9 @@ def linear_in_x(rows: Rows):
     """(P, Q, R) of second-order rows without an sd term, as the PCTOM and VLC need."""
     P, Q, R, S = rows.coeffs
     if np.any(S != 0):
-        raise ValueError("viscous friction in the planned torque is linear in sd, not in "
-                         "sd^2: the PCTOM and the velocity limit curve cannot take it (plan "
-                         "with the transcription, or without plan_friction)")
+        raise ValueError(
+            "viscous friction in the planned torque is linear in sd, not in "
+            "sd^2: the PCTOM and the velocity limit curve cannot take it (plan "
+            "with the transcription, or without plan_friction)"
+        )
     return P, Q, R

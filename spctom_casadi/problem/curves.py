@@ -1,6 +1,6 @@
 """Velocity limit curves on a grid of s: VLC (2.47), JL-VLC (2.53-2.56), SMVLC (2.57).
 
-Every curve here takes a :class:`~spctom_casadi.dynamics.Coefficients` (from
+Every curve here takes a :class:`~spctom_casadi.problem.dynamics.Coefficients` (from
 ``PathDynamics.evaluate``) and never evaluates the dynamics itself.
 
 One piece of algebra serves all three. A family of two-sided rows
@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .constraints import Rows, linear_in_x, second_order, third_order
-from .dynamics import Coefficients
-from .limits import Limits
+from spctom_casadi.problem.constraints import Rows, linear_in_x, second_order, third_order
+from spctom_casadi.problem.dynamics import Coefficients
+from spctom_casadi.problem.limits import Limits
 
 # |P_i| at or below this (relative to the largest |P_j| at that s) counts as P_i = 0: the row
 # no longer bounds w and bounds z directly (an actuator with A_i = 0, thesis after (2.47)).
@@ -90,8 +90,9 @@ def sdd_bounds(co: Coefficients, sd, limits: Limits) -> tuple[np.ndarray, np.nda
     An actuator with A_i = 0 does not bound sdd; it bounds sd through B_i sd^2 + Cg_i, and
     where that is broken the state is inadmissible: then lo = +inf and hi = -inf.
     """
-    return sdd_bounds_rows(second_order(co, limits), np.broadcast_to(
-        np.asarray(sd, float), co.s.shape))
+    return sdd_bounds_rows(
+        second_order(co, limits), np.broadcast_to(np.asarray(sd, float), co.s.shape)
+    )
 
 
 def sdd_bounds_rows(rows: Rows, sd) -> tuple[np.ndarray, np.ndarray]:

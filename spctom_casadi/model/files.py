@@ -2,7 +2,7 @@
 
 Built-in files ship inside the package (``spctom_casadi.models``, the top-level ``models/``
 folder) and are found by name; a user's own file is loaded by path. Expressions are parsed by
-the whitelisted grammar of :mod:`spctom_casadi.expressions`, never ``eval``; every error names
+the whitelisted grammar of :mod:`spctom_casadi.model.expressions`, never ``eval``; every error names
 the file and the line.
 """
 
@@ -15,17 +15,15 @@ from pathlib import Path as FsPath
 import casadi as ca
 import numpy as np
 
-from .expressions import ExpressionError, parse_expression
-from .kinematics import DHRow, ElbowIK, dh_forward
-from .limits import Limits
-from .path import Path
-from .robot import Friction, Robot
+from spctom_casadi.errors import ModelFileError
+from spctom_casadi.model.expressions import ExpressionError, parse_expression
+from spctom_casadi.model.kinematics import DHRow, ElbowIK, dh_forward
+from spctom_casadi.model.path import Path
+from spctom_casadi.model.robot import Friction, Robot
+from spctom_casadi.model.urdf import load_urdf
+from spctom_casadi.problem.limits import Limits
 
 KINDS = ("robots", "paths", "limits")
-
-
-class ModelFileError(ValueError):
-    """A model file that cannot be read, with the file (and line) at fault."""
 
 
 class _File:
@@ -87,8 +85,6 @@ def builtin_names(kind: str) -> list[str]:
 def load_robot(name_or_path: str | FsPath) -> Robot:
     """A robot from a built-in name ('elbow', 'scorbot'), a TOML file or a URDF file."""
     if FsPath(name_or_path).suffix == ".urdf":
-        from .urdf import load_urdf  # imported here: urdf imports this module's ModelFileError
-
         return load_urdf(name_or_path)
     f = _File("robots", name_or_path)
     joints = list(f.get("joints"))
@@ -96,8 +92,9 @@ def load_robot(name_or_path: str | FsPath) -> Robot:
     q = ca.SX.sym("q", n)
     symbols = {f"q{i + 1}": q[i] for i in range(n)}
     try:
-        M = ca.vertcat(*[ca.horzcat(*[f.expr(e, symbols) for e in row]) for row in f.get(
-            "dynamics", "M")])
+        M = ca.vertcat(
+            *[ca.horzcat(*[f.expr(e, symbols) for e in row]) for row in f.get("dynamics", "M")]
+        )
         G = ca.vertcat(*[f.expr(e, symbols) for e in f.get("dynamics", "G")])
         dh = [DHRow(*[float(f.expr(v, {})) for v in row]) for row in f.get("kinematics", "dh")]
     except (ExpressionError, TypeError) as err:
@@ -106,13 +103,19 @@ def load_robot(name_or_path: str | FsPath) -> Robot:
     elbow = ElbowIK.from_dh(dh) if f.get("kinematics", "ik", default=None) == "elbow" else None
     fric = f.get("friction", default=None)
     return Robot(
-        name=f.get("name"), n=n,
-        mass_matrix=lambda x: ca.substitute(M, q, x), gravity=lambda x: ca.substitute(G, q, x),
-        fk=lambda x: dh_forward(x, dh), elbow=elbow, joint_names=joints,
+        name=f.get("name"),
+        n=n,
+        mass_matrix=lambda x: ca.substitute(M, q, x),
+        gravity=lambda x: ca.substitute(G, q, x),
+        fk=lambda x: dh_forward(x, dh),
+        elbow=elbow,
+        joint_names=joints,
         default_branch=f.get("kinematics", "default_branch", default="up"),
-        friction=None if fric is None else Friction(np.asarray(fric["coulomb"], float),
-                                                    np.asarray(fric["viscous"], float)),
-        description=f.get("description", default=""), source=str(f.path),
+        friction=None
+        if fric is None
+        else Friction(np.asarray(fric["coulomb"], float), np.asarray(fric["viscous"], float)),
+        description=f.get("description", default=""),
+        source=str(f.path),
     )
 
 
@@ -132,13 +135,18 @@ def load_path(name_or_path: str | FsPath) -> Path:
     s = ca.SX.sym("s")
     pos = f.get("position")
     try:
-        r = ca.vertcat(*[f.expr(pos[k], {"s": s}) if k in pos else _missing(f, k)
-                         for k in ("x", "y", "z")])
+        r = ca.vertcat(
+            *[f.expr(pos[k], {"s": s}) if k in pos else _missing(f, k) for k in ("x", "y", "z")]
+        )
     except ExpressionError as err:
         raise ModelFileError(str(err)) from err
-    return Path(f.get("name"), lambda x: ca.substitute(r, s, x),
-                branch=f.get("branch", default=None),
-                description=f.get("description", default=""), source=str(f.path))
+    return Path(
+        f.get("name"),
+        lambda x: ca.substitute(r, s, x),
+        branch=f.get("branch", default=None),
+        description=f.get("description", default=""),
+        source=str(f.path),
+    )
 
 
 def _missing(f: _File, key: str):
@@ -164,16 +172,22 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
     src = str(f.path)
     if set_name is not None and set_name not in sets:
         raise ModelFileError(f"{src}: no limit set {set_name!r}; sets: {', '.join(sets)}")
-    joint = {k: None if f.get(key, default=None) is None else np.asarray(f.get(key), float)
-             for k, key in (("velocity_max", "velocity"), ("acceleration_max", "acceleration"),
-                            ("joint_jerk_max", "joint_jerk"))}
+    joint = {
+        k: None if f.get(key, default=None) is None else np.asarray(f.get(key), float)
+        for k, key in (
+            ("velocity_max", "velocity"),
+            ("acceleration_max", "acceleration"),
+            ("joint_jerk_max", "joint_jerk"),
+        )
+    }
     try:
         if set_name is None:
             return Limits(tmin, torque, name="torque", **joint).validated(src)
         jerk = np.asarray(sets[set_name], float)
         jmin = np.asarray(f.get("jerk_min", set_name, default=-jerk), float)
         return Limits(tmin, torque, jmin, jerk, set_name, **joint).validated(
-            f"{src}, set {set_name!r}")
+            f"{src}, set {set_name!r}"
+        )
     except ValueError as err:  # one error type for every bad file, as for robots and paths
         raise ModelFileError(str(err)) from err
 

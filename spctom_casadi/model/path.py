@@ -43,22 +43,3 @@ class Path:
         grid = np.linspace(0.0, 1.0, samples)
         v = np.asarray(speed.map(samples)(grid)).ravel()
         return float(np.trapezoid(v, grid))
-
-
-@dataclass
-class JointPath:
-    """A joint-space path ``q(s)``, s in [0, 1], for robots without a closed-form IK.
-
-    ``joints`` maps a CasADi SX scalar s to the n-vector q(s); it must be C^3 (the jerk
-    coefficients need q'''). See :mod:`spctom_casadi.joint_path` for interpolants through
-    waypoints and for Cartesian paths solved by numerical IK.
-    """
-
-    name: str
-    joints: Callable[[ca.SX], ca.SX]
-    description: str = ""
-    source: str = "<python>"
-    branch: str | None = None
-
-    def q(self, s):
-        return ca.vec(ca.SX(self.joints(s))) if isinstance(s, ca.SX) else self.joints(s)

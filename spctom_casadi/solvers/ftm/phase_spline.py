@@ -44,7 +44,8 @@ slowly with the grid and dominates the torque-rate constraints (tests/test_splin
 
 Constraints (A-11..A-14): ``1 - max ratio`` of the torques at every node (both one-sided values
 where sdd jumps) and of the torque rates at both ends of every step, with the ratios of
-:func:`spctom_casadi.limits.limit_ratio` (|T| / T_max for the thesis's symmetric limits: A-11 and
+:func:`spctom_casadi.problem.limits.limit_ratio` (|T| / T_max for the thesis's symmetric limits:
+A-11 and
 A-12 in one number, likewise A-13 and A-14). The optimizer sees the worst torque and the worst
 rate over all joints (the violation T(x) of A-15 is the same); per joint in
 :meth:`SplineProblem.ratios`.
@@ -58,9 +59,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..dynamics import PathDynamics
-from ..limits import Limits, limit_ratio
-from ..trajectory import Trajectory
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.trajectory import Trajectory
 
 END_MODELS = ("linear", "jerk")
 JOINT_LIMITS = ("velocity_max", "acceleration_max", "joint_jerk_max")  # not handled here

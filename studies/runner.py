@@ -7,12 +7,20 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-STUDIES = ("curves", "thesis_tables", "mesh_convergence", "jerk_convergence",
-           "ftm_grid_sensitivity", "tracking")
+STUDIES = (
+    "limit_curves",
+    "thesis_tables",
+    "mesh_convergence",
+    "jerk_convergence",
+    "ftm_grid_sensitivity",
+    "tracking",
+)
 # Two lanes, one process each, for the 2 cores: the FTM study first and the thesis tables
 # after it (they share its FTM solves through the disk cache); the rest in the other lane.
-LANES = (("ftm_grid_sensitivity", "thesis_tables"),
-         ("jerk_convergence", "mesh_convergence", "tracking", "curves"))
+LANES = (
+    ("ftm_grid_sensitivity", "thesis_tables"),
+    ("jerk_convergence", "mesh_convergence", "tracking", "limit_curves"),
+)
 
 
 def _run_one(name: str, out: str) -> tuple[str, str, float]:
@@ -44,14 +52,19 @@ def run_studies(name: str, out: Path, progress=print, workers: int = 2) -> int:
         results = [_run_one(n, str(out)) for n in names]
     else:
         with ProcessPoolExecutor(max_workers=len(LANES)) as pool:
-            done = dict(r for lane in pool.map(_run_lane, LANES, [str(out)] * len(LANES))
-                        for r in ((x[0], x) for x in lane))
+            done = dict(
+                r
+                for lane in pool.map(_run_lane, LANES, [str(out)] * len(LANES))
+                for r in ((x[0], x) for x in lane)
+            )
         results = [done[n] for n in STUDIES]
     total = time.perf_counter() - t0
     sections = "".join(text for _, text, _ in results)
     timing = "".join(f"| {n} | {s:.0f} |\n" for n, _, s in results)
-    report = (f"# spctom_casadi studies\n\n{sections}\n## Run time\n\n| study | seconds |\n"
-              f"|---|---|\n{timing}| all (wall) | {total:.0f} |\n")
+    report = (
+        f"# spctom_casadi studies\n\n{sections}\n## Run time\n\n| study | seconds |\n"
+        f"|---|---|\n{timing}| all (wall) | {total:.0f} |\n"
+    )
     target = out / ("report.md" if name == "all" else f"{name}.md")
     target.write_text(report)
     progress(f"wrote {target} ({total:.0f} s)")

@@ -32,10 +32,17 @@ import casadi as ca
 __all__ = ["ExpressionError", "parse_expression", "parse_vector"]
 
 _FUNCTIONS: dict[str, tuple[int, Callable[..., object]]] = {
-    "sin": (1, ca.sin), "cos": (1, ca.cos), "tan": (1, ca.tan),
-    "asin": (1, ca.asin), "acos": (1, ca.acos), "atan": (1, ca.atan),
-    "atan2": (2, ca.atan2), "sqrt": (1, ca.sqrt), "exp": (1, ca.exp),
-    "log": (1, ca.log), "abs": (1, ca.fabs),
+    "sin": (1, ca.sin),
+    "cos": (1, ca.cos),
+    "tan": (1, ca.tan),
+    "asin": (1, ca.asin),
+    "acos": (1, ca.acos),
+    "atan": (1, ca.atan),
+    "atan2": (2, ca.atan2),
+    "sqrt": (1, ca.sqrt),
+    "exp": (1, ca.exp),
+    "log": (1, ca.log),
+    "abs": (1, ca.fabs),
 }
 _CONSTANTS = {"pi": math.pi}
 _TOKEN_RE = re.compile(
@@ -48,8 +55,15 @@ _OPERAND_END = {"num", "name", ")"}
 class ExpressionError(ValueError):
     """An invalid expression; carries source (file name), line, column and text."""
 
-    def __init__(self, message: str, *, source: str = "<string>", line: int | None = None,
-                 column: int | None = None, text: str = "") -> None:
+    def __init__(
+        self,
+        message: str,
+        *,
+        source: str = "<string>",
+        line: int | None = None,
+        column: int | None = None,
+        text: str = "",
+    ) -> None:
         self.message, self.source, self.line = message, source, line
         self.column, self.text = column, text
         super().__init__(self._format())
@@ -91,15 +105,17 @@ def _symbol_type(symbols: Mapping[str, object]) -> type:
 class _Parser:
     """Recursive-descent parser over the tokens of one expression."""
 
-    def __init__(self, text: str, symbols: Mapping, kind: type, source: str,
-                 line: int | None) -> None:
+    def __init__(
+        self, text: str, symbols: Mapping, kind: type, source: str, line: int | None
+    ) -> None:
         self.text, self.symbols, self.kind = text, symbols, kind
         self.source, self.line = source, line
         self.tokens, self.pos = _tokenize(text), 0
 
     def error(self, message: str, token: _Token) -> ExpressionError:
-        return ExpressionError(message, source=self.source, line=self.line,
-                               column=token.column, text=self.text)
+        return ExpressionError(
+            message, source=self.source, line=self.line, column=token.column, text=self.text
+        )
 
     def peek(self) -> _Token:
         return self.tokens[self.pos]
@@ -117,8 +133,11 @@ class _Parser:
             return self.error("syntax error: unexpected end of expression", token)
         prev = self.tokens[self.pos - 1].kind if self.pos else None
         if prev in _OPERAND_END and token.kind in {"num", "name", "("}:
-            return self.error(f"syntax error: missing operator before {token.text!r} "
-                              "(implicit multiplication is not allowed)", token)
+            return self.error(
+                f"syntax error: missing operator before {token.text!r} "
+                "(implicit multiplication is not allowed)",
+                token,
+            )
         return self.error(f"syntax error: unexpected {token.text!r}", token)
 
     def parse(self):
@@ -172,8 +191,9 @@ class _Parser:
             inner = self.expr()
             if self.peek().kind != ")":
                 if self.peek().kind == "end":
-                    raise self.error("syntax error: unbalanced parentheses, '(' never closed",
-                                     token)
+                    raise self.error(
+                        "syntax error: unbalanced parentheses, '(' never closed", token
+                    )
                 raise self.unexpected(self.peek())
             self.advance()
             return inner
@@ -210,13 +230,21 @@ class _Parser:
             raise self.unexpected(self.peek())
         self.advance()
         if len(args) != arity:
-            raise self.error(f"function {token.text!r} takes {arity} argument"
-                             f"{'s' if arity > 1 else ''}, got {len(args)}", token)
+            raise self.error(
+                f"function {token.text!r} takes {arity} argument"
+                f"{'s' if arity > 1 else ''}, got {len(args)}",
+                token,
+            )
         return func(*args)
 
 
-def parse_expression(text: str, symbols: Mapping[str, ca.SX | ca.MX], *,
-                     source: str = "<string>", line: int | None = None) -> ca.SX | ca.MX:
+def parse_expression(
+    text: str,
+    symbols: Mapping[str, ca.SX | ca.MX],
+    *,
+    source: str = "<string>",
+    line: int | None = None,
+) -> ca.SX | ca.MX:
     """Parse ``text`` into a CasADi expression over ``symbols``.
 
     The result has the type of the symbols (SX when there are none), also for
@@ -227,9 +255,13 @@ def parse_expression(text: str, symbols: Mapping[str, ca.SX | ca.MX], *,
     return _Parser(text, symbols, _symbol_type(symbols), source, line).parse()
 
 
-def parse_vector(texts: Sequence[str | float | int], symbols: Mapping[str, ca.SX | ca.MX], *,
-                 source: str = "<string>",
-                 lines: Sequence[int | None] | None = None) -> ca.SX | ca.MX:
+def parse_vector(
+    texts: Sequence[str | float | int],
+    symbols: Mapping[str, ca.SX | ca.MX],
+    *,
+    source: str = "<string>",
+    lines: Sequence[int | None] | None = None,
+) -> ca.SX | ca.MX:
     """Parse each entry (expression string or plain number) into one column vector."""
     if lines is not None and len(lines) != len(texts):
         raise ValueError(f"got {len(lines)} line numbers for {len(texts)} entries")

@@ -11,7 +11,8 @@ Chapter 3 and Appendix A, run as in section 4.1:
    (A-8..A-14 on the s grid ``grid``; the end model ``end_model``).
 3. Multi-start (section 4.1): four initial guesses (the thesis does not print its guesses:
    ``x = c (1, ..., 1)`` with c = 0.3, 0.5, 0.7, 0.9), each minimized by the FTM
-   (:func:`spctom_casadi.optim.ftm.minimize_ftm`); then a restart from three of the optima,
+   (:func:`spctom_casadi.solvers.ftm.optimizer.minimize_ftm`); then a restart from three of the
+   optima,
    the best one excluded (Tables 4.4-4.6); the best result wins.
 4. The returned Trajectory is the winner's A-8..A-10 motion itself, certified by the dense
    check (ratio <= 1.001). If it is broken between grid nodes by more than 0.1 %, the limits
@@ -26,12 +27,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..dynamics import PathDynamics
-from ..limits import Limits
-from ..optim.ftm import FTMResult, minimize_ftm
-from ..trajectory import PlanningError, Status, Trajectory
-from .pctom import end_slopes, solve_pctom
-from .spline import PhaseSpline, SplineProblem
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits
+from spctom_casadi.solvers.ftm.optimizer import FTMResult, minimize_ftm
+from spctom_casadi.solvers.ftm.phase_spline import PhaseSpline, SplineProblem
+from spctom_casadi.solvers.pctom import end_slopes, solve_pctom
+from spctom_casadi.trajectory import Trajectory
 
 METHOD = "ftm"
 DEFAULT_STARTS = (0.3, 0.5, 0.7, 0.9)  # x = c (1, ..., 1): the thesis prints no guesses

@@ -2,7 +2,7 @@
 numerical inverse kinematics (issue 8), for robots without a closed-form IK.
 
 Both are piecewise polynomials in s written as CasADi SX expressions, so that
-:class:`~spctom_casadi.dynamics.PathDynamics` gets q', q'', q''' (and the jerk coefficients
+:class:`~spctom_casadi.problem.dynamics.PathDynamics` gets q', q'', q''' (and the jerk coefficients
 (2.31-2.36), which need q''') exactly, by AD of the interpolant. One engine serves both: on
 each knot interval a two-point Hermite polynomial of degree 2k - 1 fixed by q, q', ...,
 q^(k-1) at its two knots, written as the Taylor polynomial at the left knot plus
@@ -17,15 +17,35 @@ and no way to take derivative data, which the IK interpolant needs; so we build 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from fractions import Fraction
 
 import casadi as ca
 import numpy as np
 
-from .branches import PathError
-from .path import JointPath, Path
-from .robot import Robot
+from spctom_casadi.errors import PathError
+from spctom_casadi.model.path import Path
+from spctom_casadi.model.robot import Robot
+
+
+@dataclass
+class JointPath:
+    """A joint-space path ``q(s)``, s in [0, 1], for robots without a closed-form IK.
+
+    ``joints`` maps a CasADi SX scalar s to the n-vector q(s); it must be C^3 (the jerk
+    coefficients need q'''). See :mod:`spctom_casadi.model.joint_path` for interpolants through
+    waypoints and for Cartesian paths solved by numerical IK.
+    """
+
+    name: str
+    joints: Callable[[ca.SX], ca.SX]
+    description: str = ""
+    source: str = "<python>"
+    branch: str | None = None
+
+    def q(self, s):
+        return ca.vec(ca.SX(self.joints(s))) if isinstance(s, ca.SX) else self.joints(s)
 
 
 @dataclass

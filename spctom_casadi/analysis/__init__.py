@@ -1,0 +1,1 @@
+"""What is done with a certified plan: tracking simulation and plots (docs/architecture.md)."""
