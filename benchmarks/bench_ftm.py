@@ -1,7 +1,7 @@
 """Benchmark of the thesis's method (spline + FTM): one full multi-start, and one evaluation.
 
 Elbow robot, parabolic path, medium limits, the thesis's knots (Table 4.3) on its grid of 250
-intervals (REFERENCE.md section 7): the four starts and three restarts of section 4.1, end to
+intervals (docs/method.md#end-slopes): the four starts and three restarts of section 4.1, end to
 end (PCTOM reference, multi-start, dense certification), with the motions evaluated per second;
 then the cost of one evaluation (motion time and constraints, A-8..A-14) per end model and
 grid. A noisy 2-core machine: compare ratios within one run, not absolute numbers across runs.

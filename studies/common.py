@@ -13,7 +13,7 @@ from pathlib import Path
 from spctom_casadi import Limits, PathDynamics, load_limits, load_path, load_robot, solvers
 from spctom_casadi.errors import PlanningError
 
-# Thesis figures (REFERENCE.md section 7), keyed by (path, knots, limit set).
+# Thesis figures (docs/method.md#thesis-numbers), keyed by (path, knots, limit set).
 from spctom_casadi.trajectory import Trajectory
 
 THESIS_PCTOM = {"parabolic": 1.72, "circular": 1.07, "line": 0.59}

@@ -4,7 +4,7 @@ and 4.11.
 1. One fixed spline (elbow, parabolic path, medium limits, the knots of Table 4.3, x fixed at
    about the optimum) on uniform s grids of 100 .. 10000 intervals, both end models: its
    motion time (A-8..A-10) and worst torque and torque-rate ratios at the nodes (A-11..A-14).
-   The 'linear' time diverges like ln(N) (1 / k_0 + 1 / |k_f|) (REFERENCE.md section 4); the
+   The 'linear' time diverges like ln(N) (1 / k_0 + 1 / |k_f|) (docs/method.md#motion-time); the
    'jerk' time converges to integral ds / sd, computed here by Gauss-Legendre quadrature after
    the substitution s = u^3 / (u^3 + (1 - u)^3), which makes the integrand finite at both ends.
 2. The optimum as the grid is refined: the FTM re-run on each grid from the optimum of the
@@ -41,7 +41,7 @@ GRIDS, QUICK_GRIDS = (100, 300, 1000, 3000, 10000), (100, 300)
 END_MODELS = ("linear", "jerk")
 TABLE_4_3 = (0.036, 0.216, 0.492, 0.752, 0.956)  # parabolic PCTOM switching points
 X_FIXED = np.array([0.4, 0.55, 0.7, 0.55, 0.75, 0.5, 0.35])  # near the 250-grid optimum
-THESIS_GRID = {"elbow": 250, "scorbot": 100}  # REFERENCE.md section 7
+THESIS_GRID = {"elbow": 250, "scorbot": 100}  # docs/method.md#end-slopes
 CASES = (  # (path, number of knots, knots): Tables 4.4, 4.5, 4.6, 4.11
     ("parabolic", 5, TABLE_4_3),
     ("circular", 1, (0.496,)),

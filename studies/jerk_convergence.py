@@ -2,9 +2,9 @@
 
 SPCTOM by direct transcription (Ipopt, :mod:`spctom_casadi.solvers.transcription`) for the high
 jerk set of each robot multiplied by k = 1, 3, 10, 30, 100, 1000, on N = 400 equal time steps,
-against the PCTOM time (torque limits only, the lower bound on every SPCTOM time, REFERENCE.md
-section 1). The PCTOM of :mod:`spctom_casadi.solvers.pctom` is conservative by O(ds) (both
-one-sided torques at every node within the limits), so its reference is the Richardson
+against the PCTOM time (torque limits only, the lower bound on every SPCTOM time,
+docs/method.md#problem). The PCTOM of :mod:`spctom_casadi.solvers.pctom` is conservative by O(ds)
+(both one-sided torques at every node within the limits), so its reference is the Richardson
 extrapolation ``2 T(4000) - T(2000)`` of the times on 4000 and 2000 intervals. The Ipopt time
 is first order in 1/N too once the jerk limits no longer bind (the jump of sdd spread over one
 step), which the full run shows at k = 1000 with N = 800 and 1600.
@@ -16,8 +16,8 @@ there and any finite "peak jerk" is a property of a sampling. Two are reported, 
 
 - at a controller's 200 Hz, ``t_k = k / 200 s`` (``traj.resample(200)``; the end sample that
   resample appends is dropped when nearer than one period, as a controller never sees it);
-- on the thesis's s grid, ``s_k = k / 250`` (elbow) or ``k / 100`` (SCORBOT) (REFERENCE.md
-  section 7), t_k the PCTOM's own times there (nodes of its 4000-interval grid).
+- on the thesis's s grid, ``s_k = k / 250`` (elbow) or ``k / 100`` (SCORBOT)
+  (docs/method.md#end-slopes), t_k the PCTOM's own times there (nodes of its 4000-interval grid).
 
 The SPCTOM's peak is its analytic max |dT/dt| on the dense resampling (``torque_rate``).
 """

@@ -9,7 +9,7 @@ saturating at 10 N m) on the SCORBOT model plus the friction the planner does no
 (Coulomb 2 N m, viscous 0.2 N m s). SPCTOMs by Ipopt (:mod:`~spctom_casadi.solvers.
 transcription`) on N = 400 steps (100 in a quick run), PCTOM on 4000 intervals (1000).
 
-The qualitative result to reproduce (REFERENCE.md section 7): with the high jerk limits and
+The qualitative result to reproduce (docs/method.md#tracking): with the high jerk limits and
 the PCTOM the end-effector leaves the path; the 10 N m/s SPCTOM tracks about as well as the
 quintic in clearly shorter time. Tested here as: the PCTOM's and the 1000 and 100 N m/s
 SPCTOMs' largest distance to the path is at least twice the 10 N m/s SPCTOM's, and the

@@ -1,6 +1,6 @@
 """Shared fixtures: each built-in robot, path and PathDynamics is built once per session.
 
-The three cases of the thesis (REFERENCE.md section 5): the elbow manipulator on the
+The three cases of the thesis (docs/method.md#models): the elbow manipulator on the
 parabolic path (2.1) and on the circular path (4.2), the SCORBOT ER VII on the line (4.5).
 Building a PathDynamics derives every coefficient by AD, so sharing them keeps the suite fast.
 """

@@ -3,7 +3,7 @@
 The spline is checked against the waypoints at independently computed chord-length knots,
 against SciPy's B-spline interpolant with the same end conditions, against finite differences,
 for C^3 (C^4) continuity and for exact reproduction of low-degree polynomials. The numerical
-IK is checked against the elbow's closed-form IK (REFERENCE.md section 5) on the parabolic
+IK is checked against the elbow's closed-form IK (docs/method.md#elbow-manipulator) on the parabolic
 path (2.1), against forward kinematics between the nodes, and on redundant arms against the
 resolved-rate law q' = J^+ r' it claims to follow.
 """

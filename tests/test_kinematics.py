@@ -1,5 +1,5 @@
 """Kinematics: FK against hand derivations, the IK along the paths, the branch crossing of the
-circular path at the workspace boundary (REFERENCE.md section 5), singular paths."""
+circular path at the workspace boundary (docs/method.md#elbow-manipulator), singular paths."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def _random_poses(m: int) -> np.ndarray:
 
 
 def test_elbow_fk_by_hand(elbow):
-    """REFERENCE.md section 5: x = c1 (l2 c2 + l3 c23), y = s1 (...), z = 0.1 + l2 s2 + l3 s23."""
+    """docs/method.md#models: x = c1 (l2 c2 + l3 c23), y = s1 (...), z = 0.1 + l2 s2 + l3 s23."""
     for q1, q2, q3 in _random_poses(30):
         reach = 0.75 * np.cos(q2) + 0.75 * np.cos(q2 + q3)
         hand = [
@@ -104,7 +104,7 @@ def test_circular_touch_location(pd_circular):
     assert len(pd_circular.touches) == 1
     # Newton on h'(s) = 0 with exact AD derivatives converges to roundoff (~1e-16)
     assert abs(pd_circular.touches[0].s - S_STAR) < 1e-12
-    assert abs(S_STAR - 0.4985) < 5e-5  # the 4-digit value of REFERENCE.md
+    assert abs(S_STAR - 0.4985) < 5e-5  # the 4-digit value of docs/method.md#elbow-manipulator
 
 
 @pytest.fixture(scope="module")
@@ -163,7 +163,7 @@ def test_circular_smooth_across_touch(pd_circular):
 
 
 def test_one_branch_ik_kinks_at_touch(elbow, paths, pd_circular):
-    """Staying elbow up through s* folds q3 back: q3' jumps by ~2 * 5.45 (REFERENCE.md)."""
+    """Staying elbow up through s* folds q3 back: q3' jumps by ~2 * 5.45 (docs/method.md#models)."""
     s = ca.SX.sym("s")
     q3 = elbow.elbow.solve(paths["circular"].r(s), "up")[2]
     f = ca.Function("f", [s], [q3, ca.jacobian(q3, s)])

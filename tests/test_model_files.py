@@ -33,7 +33,7 @@ Q_RANDOM = RNG.uniform(-np.pi, np.pi, size=(20, 3))
 
 
 def _elbow_M_G(q):
-    """Appendix B.1: (B-3..B-7), (B-19, B-20), M22 = 6.7771 (REFERENCE.md section 5)."""
+    """Appendix B.1: (B-3..B-7), (B-19, B-20), M22 = 6.7771 (docs/method.md#elbow-manipulator)."""
     _, q2, q3 = q
     m11 = (
         1.89 * cos(q3)
@@ -80,7 +80,7 @@ def test_builtin_robot_is_appendix_b(name, printed, robots):
 
 
 def test_builtin_friction(robots):
-    fr = robots["scorbot"].friction  # REFERENCE.md section 5: simulation only
+    fr = robots["scorbot"].friction  # docs/method.md#scorbot-er-vii: simulation only
     np.testing.assert_array_equal(fr.coulomb, [2.0] * 3)
     np.testing.assert_array_equal(fr.viscous, [0.2] * 3)
     assert robots["elbow"].friction is None
@@ -100,7 +100,7 @@ def test_builtin_paths_are_the_thesis_paths(paths):
     assert path_robot("line") == "scorbot" and path_robot("circular") == "elbow"
 
 
-LIMIT_TABLE = {  # REFERENCE.md section 5 (Tables 2.2/4.2 and 4.10; Chapter 5)
+LIMIT_TABLE = {  # docs/method.md#limit-sets (Tables 2.2/4.2 and 4.10; Chapter 5)
     "elbow": (
         [140, 140, 50],
         {"medium": [500, 500, 100], "high": [5000, 2000, 1000], "low": [140, 140, 50]},

@@ -1,5 +1,5 @@
 """Tests for the PCTOM solver (spctom_casadi.solvers.pctom) against the thesis's numbers
-(REFERENCE.md section 7) and independent recomputations."""
+(docs/method.md#thesis-numbers) and independent recomputations."""
 
 import casadi as ca
 import numpy as np
@@ -28,7 +28,7 @@ def traj(dyn):
 
 @pytest.fixture(scope="module")
 def parabolic_250(dyn):
-    """The thesis's own grid for the elbow, ds = 0.004 (REFERENCE.md section 7)."""
+    """The thesis's own grid for the elbow, ds = 0.004 (docs/method.md#end-slopes)."""
     return solve_pctom(dyn["parabolic"], load_limits("elbow"), 250)
 
 
@@ -75,7 +75,7 @@ def test_switching_points_match_table_4_3(parabolic_250):
 
 
 def test_end_slopes_reproduce_the_thesis(traj):
-    # REFERENCE.md prints 19.881 / -24.072 (3 decimals); the thesis 19.875 / -24.07
+    # docs/method.md#elbow-manipulator: 19.881 / -24.072 (3 decimals); the thesis 19.875 / -24.07
     up, down = end_slopes(traj["parabolic"], 0.004)
     assert up == pytest.approx(19.881, abs=0.001) and down == pytest.approx(-24.072, abs=0.001)
     assert up == pytest.approx(19.875, abs=0.01) and down == pytest.approx(-24.07, abs=0.01)

@@ -126,7 +126,7 @@ def test_stretch_to_limits_is_the_fastest_feasible(dyn, medium):
     assert max(c.max_torque_ratio, c.max_jerk_ratio) > 0.98  # a limit is (nearly) binding
     with pytest.raises(PlanningError):  # 1 % faster breaks a limit: minimal to ~1 %
         solve_quintic(dyn, medium, duration=0.99 * traj.motion_time, intervals=200)
-    # the PCTOM (0.59 s, REFERENCE.md section 7) bounds every feasible motion from below
+    # the PCTOM (0.59 s, docs/method.md#thesis-numbers) bounds every feasible motion from below
     assert traj.motion_time > 0.59
 
 

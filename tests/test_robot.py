@@ -2,7 +2,7 @@
 
 The printed symbols of Appendix B (B-9..B-18 for the elbow, B-30..B-43 for the SCORBOT) are
 written out below as numpy, exactly as printed; the misprints found are recorded with their
-corrections (REFERENCE.md section 5) and tested as such.
+corrections (docs/method.md#misprints) and tested as such.
 """
 
 from __future__ import annotations
@@ -270,7 +270,7 @@ ELBOW_DH = [DHRow(0, 0.1, 0.0, np.pi / 2), DHRow(0, 0.0, 0.75, 0), DHRow(0, 0.0,
 
 def test_elbow_gravity_is_the_gradient_of_the_potential(elbow):
     """G = 9.81 dV/dq with m2 = 6.6 at 0.55 m from the shoulder and m3 = 4.2 at 0.6 m from the
-    elbow (REFERENCE.md: 66.5118 = 9.81 (6.6*0.55 + 4.2*0.75), 24.7212 = 9.81*4.2*0.6)."""
+    elbow (docs/method.md#models: 66.5118 = 9.81 (6.6*0.55 + 4.2*0.75), 24.7212 = 9.81*4.2*0.6)."""
     q = ca.SX.sym("q", 3)
     # The robot's FK is this DH chain (shoulder at z = 0.1): the centres of mass lie on it.
     tool = ca.Function("tool", [q], [dh_forward(q, ELBOW_DH)])

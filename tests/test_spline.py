@@ -93,7 +93,7 @@ def test_steps_reach_every_node_in_a_time_integration(end_model):
 
 
 def test_last_step_of_a_linear_stop_has_no_root():
-    """REFERENCE.md section 4: after sd ~ k (1 - s), the A-8, A-9 step into rest has none."""
+    """After sd ~ k (1 - s) no A-8, A-9 step reaches rest (docs/method.md#closing-the-motion)."""
     m = motion("linear", 250)
     h, sd_last = m.s[-1] - m.s[-2], m.sd[-2]
     sdd_arriving = m.sdd_end()[-2]  # what A-10 carries into node N-1

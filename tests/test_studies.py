@@ -89,7 +89,7 @@ def test_spctom_time_falls_with_the_scale_towards_the_pctom(convergence_run):
     # Larger jerk limits only enlarge the feasible set on the same grid, so the time cannot
     # grow with k; 1e-4 relative allows Ipopt (tol 1e-9) a neighbouring local optimum, 100x
     # below the ~1e-2 spread between k = 1 and 1000. The PCTOM (torque limits only) is a
-    # lower bound on every SPCTOM (REFERENCE.md section 1); 0.1 % covers the quick run's
+    # lower bound on every SPCTOM (docs/method.md#problem); 0.1 % covers the quick run's
     # extrapolated PCTOM (2 T(2000) - T(1000)), which lies within 6e-5 relative of the full
     # run's 2 T(4000) - T(2000) on all three paths (measured).
     _, out = convergence_run
@@ -133,7 +133,7 @@ def test_tracking_plans_are_ordered_and_within_the_thesis_times(tracking_run):
     # Nested feasible sets: the motion time falls as the jerk limit grows, down to the PCTOM
     # (0.1 %: the quick PCTOM on 1000 intervals is O(ds) above its limit, so it only helps);
     # a transcription solved to optimality should be at or below the thesis's restricted
-    # spline times of Table 4.11 (REFERENCE.md section 7); 1 % allows for the quick run's
+    # spline times of Table 4.11 (docs/method.md#thesis-numbers); 1 % allows for the quick run's
     # N = 100 grid (its excess over N = 400 measured at 0.05-0.15 % on these five sets).
     _, out = tracking_run
     t = {r["trajectory"]: float(r["motion time [s]"]) for r in read_table(out, "tracking_measures")}

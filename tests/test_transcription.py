@@ -26,7 +26,7 @@ def circular():
     return sc.PathDynamics(sc.load_robot("elbow"), sc.load_path("circular"))
 
 
-# Thesis SPCTOM times (Tables 4.4-4.7, 4.11) and PCTOM times (REFERENCE.md section 7).
+# Thesis SPCTOM times (Tables 4.4-4.7, 4.11) and PCTOM times (docs/method.md#thesis-numbers).
 # The transcription optimizes over a far larger set of motions than a few cubic pieces, so
 # its time must be at or below the thesis's; and no motion is faster than the PCTOM (the
 # thesis's PCTOM times carry 2 digits: 2% is their rounding plus grid error).

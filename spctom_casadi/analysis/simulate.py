@@ -1,7 +1,7 @@
 """Tracking simulation (thesis 4.3, Table 5.1): a planned Trajectory under a discrete PID.
 
-The "true" robot is the planning model plus friction the planner does not know (REFERENCE.md
-section 6): ``M(q) qdd + C(qd, qd) + G(q) + F(qd) = tau`` (B-1) with
+The "true" robot is the planning model plus friction the planner does not know
+(docs/method.md#tracking): ``M(q) qdd + C(qd, qd) + G(q) + F(qd) = tau`` (B-1) with
 
     F(qd) = F_c tanh(qd / eps) + F_v qd           F_c = 2.0 N m, F_v = 0.2 N m s (SCORBOT)
 

@@ -1,4 +1,4 @@
-"""The smooth signed root of an IK radicand along a path (REFERENCE.md section 5).
+"""The smooth signed root of an IK radicand along a path (docs/method.md#elbow-manipulator).
 
 A closed-form IK has ``q3 = f(sigma sqrt(h))`` with h >= 0 the reachability radicand and
 sigma = +-1 the elbow branch. Where a path touches the workspace boundary, h has a double

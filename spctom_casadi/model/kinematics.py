@@ -3,9 +3,9 @@ kinematics of the "elbow" arm class (a base yaw joint, then two parallel pitch j
 
 Both robots of the thesis are of this class: the elbow manipulator of Appendix B.1 and the
 SCORBOT ER VII of Table 4.8. Their inverse kinematics has one square root whose radicand
-vanishes where the arm is fully stretched; the smooth crossing of that boundary (REFERENCE.md
-section 5) is handled by :mod:`spctom_casadi.model.branches`, which builds the signed root along a
-path and hands it to :meth:`ElbowIK.solve`.
+vanishes where the arm is fully stretched; the smooth crossing of that boundary
+(docs/method.md#elbow-manipulator) is handled by :mod:`spctom_casadi.model.branches`, which
+builds the signed root along a path and hands it to :meth:`ElbowIK.solve`.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ class ElbowIK:
     ``lateral`` (d2 + d3), link lengths ``l2``, ``l3``; ``pitch_sign`` is +1 when q2 raises
     the arm (alpha1 = +pi/2, the elbow robot) and -1 when it lowers it (alpha1 = -pi/2, the
     SCORBOT). Elbow "up" means the elbow lies above the shoulder-wrist line: q3 < 0 for the
-    elbow robot, q3 > 0 for the SCORBOT (REFERENCE.md section 5).
+    elbow robot, q3 > 0 for the SCORBOT (docs/method.md#models).
     """
 
     z0: float

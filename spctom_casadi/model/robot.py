@@ -2,7 +2,7 @@
 
 Dynamics (B-1): ``T = M(q) qdd + C(qd, qd) + G(q)``, with the Christoffel symbols
 ``C_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)`` (B-8) computed from M by algorithmic
-differentiation, never typed in (the printed symbols carry misprints, REFERENCE.md section 5).
+differentiation, never typed in (the printed symbols carry misprints, docs/method.md#misprints).
 Friction is carried for the tracking simulation only; planning never uses it (section 1).
 """
 

@@ -1,6 +1,6 @@
 """PathDynamics: a robot on a path, reduced to the path parameter s.
 
-Torque (2.37-2.41) and jerk (2.31-2.36, misprints corrected in REFERENCE.md section 2)::
+Torque (2.37-2.41) and jerk (2.31-2.36, misprints corrected in docs/method.md#path-coefficients)::
 
     T    = A(s) sdd + B(s) sd^2 + Cg(s)
     Tdot = a(s) sddd + b(s) sd sdd + c(s) sd^3 + d(s) sd

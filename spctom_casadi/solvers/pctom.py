@@ -266,7 +266,7 @@ def switching_points(s: np.ndarray, sd: np.ndarray, labels: np.ndarray) -> list[
 
 
 def end_slopes(traj: Trajectory, ds: float) -> tuple[float, float]:
-    """The thesis's normalizing end slopes: the first-step secants (REFERENCE.md section 7).
+    """The thesis's normalizing end slopes: the first-step secants (docs/method.md#end-slopes).
 
     ``sqrt(2 |sdd_0| / ds)`` at s = 0 and ``-sqrt(2 |sdd_1| / ds)`` at s = 1, where sdd_0 and
     sdd_1 are the PCTOM's pseudo-accelerations at rest at the two ends: the largest and the

@@ -4,7 +4,7 @@ A general derivative-free constrained minimizer; nothing in here knows about rob
 
 Problem (A-3): minimize ``f(x)`` subject to ``h_j(x) = 0`` and ``g_i(x) >= 0``, recast as the
 single constraint ``Phi(k) - T(x) >= 0`` (A-5, A-6) with the violation measure (A-15 as
-intended, REFERENCE section 4; the printed case split is garbled)::
+intended, docs/method.md#flexible-tolerance-method; the printed case split is garbled)::
 
     T(x) = max(0, max_i(-g_i(x)), max_j |h_j(x)|)          # the worst violation
 

@@ -13,7 +13,7 @@ A-8 leaves one quadratic in the step time t, solved in closed form,
 
 its smallest positive root taken (the first arrival at s_{i+1}).
 
-Closing the motion (REFERENCE.md section 4; the thesis does not say). A curve leaving rest with
+Closing the motion (docs/method.md#closing-the-motion; not in the thesis). A curve leaving rest with
 a finite slope k has sd ~ k s, so integral ds / sd diverges, and the last step into rest
 generally has no root of (A-8, A-9): the recursion arrives with sdd ~ -k^2 ds, beyond the
 -(2/3) sd^2 / ds from which rest is reachable in one step. Two end models:
@@ -21,7 +21,7 @@ generally has no root of (A-8, A-9): the recursion arrives with sdd ~ -k^2 ds, b
 - ``"linear"`` (the thesis's spline and steps, literally): the first step is a constant-
   acceleration start from rest, A-8, A-9 with sddd = 0: ``t_0 = 2 ds / sd_1``,
   ``sdd_0 = sd_1^2 / (2 ds)`` (the PCTOM's first step, whose secant is the thesis's normalizing
-  slope, REFERENCE.md section 7); the last step is its mirror, ``t = 2 ds / sd_{N-1}``,
+  slope, docs/method.md#end-slopes); the last step is its mirror, ``t = 2 ds / sd_{N-1}``,
   ``sdd = -sd_{N-1}^2 / (2 ds)``, so sdd jumps at node N-1 (``Motion.end_jump``). The motion
   time grows like ln(1 / ds) / k at each end as the grid is refined.
 - ``"jerk"``: over eps at each end (half the way to the nearest knot) the spline is multiplied
