@@ -68,7 +68,7 @@ def hs71_g(x):
 
 
 def hs71_h(x):
-    return np.array([x @ x - 40.0])
+    return np.array([np.sum(x * x) - 40.0])  # not x @ x: BLAS dot rounds per CPU kernel
 
 
 HS71_X = np.array([1.0, 4.7429994, 3.8211503, 1.3794082])
@@ -172,7 +172,7 @@ def test_safe_point_walk():
         seen.append(x.copy())
         return -(x[0] + x[1])
 
-    r = minimize_ftm(f, [2.0, 2.0], inequality=lambda x: [1 - x @ x], safe_point=[0.0, 0.0])
+    r = minimize_ftm(f, [2.0, 2.0], inequality=lambda x: [1 - np.sum(x * x)], safe_point=[0.0, 0.0])
     assert r.status == "converged" and r.feasible
     assert np.allclose(seen[1], seen[1][0]) and 0 < seen[1][0] < 2  # on the way to the origin
     assert abs(r.f + math.sqrt(2)) < 1e-4

@@ -137,15 +137,24 @@ def _regular_simplex(x0: np.ndarray, edge: float, rotation: np.ndarray | None = 
     d1 = edge / (n * math.sqrt(2.0)) * (math.sqrt(n + 1.0) + n - 1.0)
     d2 = edge / (n * math.sqrt(2.0)) * (math.sqrt(n + 1.0) - 1.0)
     offsets = d2 + (d1 - d2) * np.eye(n)
-    if rotation is not None:
-        offsets = offsets @ rotation.T
+    if rotation is not None:  # offsets @ rotation.T, elementwise (no BLAS)
+        offsets = (offsets[:, None, :] * rotation[None, :, :]).sum(axis=2)
     return [x0.copy()] + [x0 + offsets[i] for i in range(n)]
 
 
 def _random_rotation(rng: np.random.Generator, n: int) -> np.ndarray:
-    """Random orthogonal matrix (QR of a Gaussian matrix, signs fixed)."""
-    q, r = np.linalg.qr(rng.standard_normal((n, n)))
-    return q * np.sign(np.diag(r))
+    """Random orthogonal matrix: the product of n Householder reflections ``I - 2 v v^T / v^T v``
+    with Gaussian v, in elementwise numpy (no LAPACK/BLAS, whose rounding depends on the CPU
+    kernel, so that a seed gives the same polyhedra on every machine)."""
+    q = np.eye(n)
+    for v in rng.standard_normal((n, n)):
+        q = q - (2.0 / (v * v).sum()) * (q * v).sum(axis=1)[:, None] * v
+    return q
+
+
+def _norm(v: np.ndarray) -> float:
+    """Euclidean norm without BLAS (np.linalg.norm of a vector calls dot)."""
+    return math.sqrt(float((v * v).sum()))
 
 
 def _bisect(ev: _Context, anchor: np.ndarray, trial: np.ndarray, ok) -> _Point | None:
@@ -233,7 +242,7 @@ def _minimize_violation(ev: _Context, p: _Point, phi: float, scale: float) -> _P
     key = lambda q: q.t if ok(q) else math.inf  # noqa: E731
     while ev.evaluations < budget:
         simplex.sort(key=key)
-        if simplex[0].t <= phi or _spread(simplex) < 1e-14 * (1.0 + np.linalg.norm(p.x)):
+        if simplex[0].t <= phi or _spread(simplex) < 1e-14 * (1.0 + _norm(p.x)):
             break
         _nm_step(simplex, ev, key, ok, _line_search(ev, ok))
     return min(simplex, key=key)
@@ -244,7 +253,7 @@ def _walk_to_safe(ev: _Context, p: _Point, phi: float, scale: float) -> _Point |
     steps of the fixed length ``scale``, then ``_SAFE_STEPS`` equal steps to the safe point;
     the step that crosses into ``T <= phi`` is refined by bisection."""
     d = ev.safe - p.x
-    dist = float(np.linalg.norm(d))
+    dist = _norm(d)
     if dist == 0.0:
         return None
     near = min(1.0, _SAFE_STEPS * scale / dist)
