@@ -164,8 +164,7 @@ def test_infeasible_start_is_driven_feasible():
 def test_safe_point_walk():
     # Max x1 + x2 in the unit disc from the infeasible (2, 2), with the origin as safe point:
     # the first repair is the walk toward the origin (points on the segment), and the optimum
-    # (1, 1)/sqrt(2) is met to ~sqrt(tol): observed at most 9.4e-5 in x and 5.8e-7 in f over
-    # seeds 0-19 (before the walk's crossing was refined by bisection: 1.8e-2 and 4.6e-4).
+    # (1, 1)/sqrt(2) is met to ~sqrt(tol) (observed 4e-3 in x, 2e-5 in f).
     seen = []
 
     def f(x):

@@ -24,8 +24,7 @@ stopping before the centroid; expansion: toward the reflection point; contractio
 origin). With equality constraints the trial point is first moved by minimizing T from it, as
 Paviani and Himmelblau do (no line search lands in the thin band ``|h| <= Phi`` around a
 curved surface). Vertices left nonfeasible by a shrink or a tightening of Phi are walked
-toward ``safe_point`` in small fixed steps (Figure A.1(d)), the crossing step refined by
-bisection to the accepted point nearest the vertex; without a safe point (or if the walk
+toward ``safe_point`` in small fixed steps (Figure A.1(d)); without a safe point (or if the walk
 fails), T is minimized by a short Nelder-Mead started at the vertex until ``T <= Phi(k)``.
 """
 
@@ -250,8 +249,7 @@ def _minimize_violation(ev: _Context, p: _Point, phi: float, scale: float) -> _P
 
 def _walk_to_safe(ev: _Context, p: _Point, phi: float, scale: float) -> _Point | None:
     """Move a vertex toward the safe point until accepted (Figure A.1(d)): ``_SAFE_STEPS``
-    steps of the fixed length ``scale``, then ``_SAFE_STEPS`` equal steps to the safe point;
-    the step that crosses into ``T <= phi`` is refined by bisection."""
+    steps of the fixed length ``scale``, then ``_SAFE_STEPS`` equal steps to the safe point."""
     d = ev.safe - p.x
     dist = _norm(d)
     if dist == 0.0:
@@ -259,29 +257,11 @@ def _walk_to_safe(ev: _Context, p: _Point, phi: float, scale: float) -> _Point |
     near = min(1.0, _SAFE_STEPS * scale / dist)
     fracs = [near * j / _SAFE_STEPS for j in range(1, _SAFE_STEPS + 1)]
     fracs += [near + (1.0 - near) * j / _SAFE_STEPS for j in range(1, _SAFE_STEPS + 1)]
-    prev = 0.0
     for frac in dict.fromkeys(fracs):  # ordered, without repeats
         q = ev(p.x + frac * d)
         if q.t <= phi:
-            return _nearest_accepted(ev, p.x + prev * d, q, phi)
-        prev = frac
+            return q
     return None
-
-
-def _nearest_accepted(ev: _Context, a: np.ndarray, q: _Point, phi: float) -> _Point:
-    """Bisection on the segment from the nonfeasible ``a`` to the accepted ``q``: the accepted
-    point nearest to ``a`` (resolution 1/256 of the segment). A walk step overshoots the
-    boundary of ``T <= phi`` by up to a step; without this, a vertex restored after a tightening
-    of Phi loses the f it had, and the polyhedron stalls short of a constrained optimum."""
-    lo, hi, d = 0.0, 1.0, q.x - a
-    for _ in range(_BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        r = ev(a + mid * d)
-        if r.t <= phi:
-            hi, q = mid, r
-        else:
-            lo = mid
-    return q
 
 
 def _restore(ev: _Context, p: _Point, phi: float, scale: float, rounds: int = 1) -> _Point:
