@@ -17,7 +17,10 @@ Exit status: 0 success, 2 bad input, 3 no plan (the solver's status is printed).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
+import signal
 import sys
 import time
 from pathlib import Path as FsPath
@@ -25,7 +28,8 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from spctom_casadi import solvers
-from spctom_casadi.errors import PathError, PlanningError
+from spctom_casadi.atomic import StagedOutputs, atomic_write, check_writable, remove_quietly
+from spctom_casadi.errors import PathError, PlanningError, Status
 from spctom_casadi.model.files import (
     ModelFileError,
     builtin_names,
@@ -39,7 +43,34 @@ from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
 from spctom_casadi.solvers import METHODS
 from spctom_casadi.trajectory import Trajectory
 
-EXIT_BAD_INPUT, EXIT_NO_PLAN = 2, 3
+EXIT_BAD_INPUT, EXIT_NO_PLAN, EXIT_INTERRUPTED = 2, 3, 130
+OUTPUTS = ("json", "csv", "plot")  # the output-file options of every command
+_SIGINT = {"received": False}  # set by the handler: solvers that report Ctrl-C as a failure
+
+
+def _number(kind: type, lo: float, hi: float, unit: str = ""):
+    """An argparse type: a finite ``kind`` in [lo, hi], refused with the bounds otherwise."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise argparse.ArgumentTypeError(f"{text} is outside [{lo:g}, {hi:g}]{unit}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+# Sane sizes: below, the grid cannot resolve a motion; above, memory or minutes run out
+# (N = 2000 Ipopt intervals already take minutes; a 1e5 Hz CSV of a 2 s plan is 2e5 rows).
+GRID = _number(int, 10, 20_000)
+INTERVALS = _number(int, 4, 5_000)
+POINTS = _number(int, 2, 100_000)
+RATE = _number(float, 1.0, 1e5, " Hz")
+REFINE = _number(float, 1e-9, 0.5, " (relative change of T)")
 
 
 def _progress(message: str) -> None:
@@ -76,9 +107,21 @@ def _problem(args) -> tuple[PathDynamics, object]:
     )
     limits = None
     if hasattr(args, "limits"):
-        limits = load_limits(args.limits_file or robot_name, args.limits)
+        limits = load_limits(_limits_source(args, robot_name), args.limits)
         limits.check_robot(robot.n)
     return dyn, limits
+
+
+def _limits_source(args, robot_name: str) -> str:
+    """The limits file: --limits-file, else the built-in robot's; a robot file has none."""
+    if args.limits_file:
+        return args.limits_file
+    if FsPath(robot_name).suffix in (".toml", ".urdf") or FsPath(robot_name).exists():
+        raise ValueError(
+            f"{robot_name}: a robot file holds no limits; give them with --limits-file "
+            "(a copy of models/limits/elbow.toml)"
+        )
+    return robot_name
 
 
 def cmd_models(args) -> int:
@@ -95,7 +138,8 @@ def cmd_coefficients(args) -> int:
     head = ["s"] + [f"{k}{j + 1}" for k in FIELDS for j in range(dyn.n)]
     table = np.column_stack([co.s] + [getattr(co, k) for k in FIELDS])
     if args.csv:
-        np.savetxt(args.csv, table, delimiter=",", header=",".join(head), comments="")
+        with atomic_write(check_writable(args.csv)) as fh:
+            np.savetxt(fh, table, delimiter=",", header=",".join(head), comments="")
         print(f"wrote {args.csv} ({table.shape[0]} rows)")
         return 0
     cols = ["s"] + [f"{k}{j + 1}" for k in ("A", "B", "Cg") for j in range(dyn.n)]
@@ -110,7 +154,7 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
     """The CLI's options for one solver; every solver returns a certified Trajectory or
     raises PlanningError (:func:`spctom_casadi.solvers.solve`)."""
     options = {
-        "pctom": {"n_grid": args.grid or 1000},
+        "pctom": {"n_grid": 1000 if args.grid is None else args.grid},
         "ipopt": {
             "intervals": args.intervals,
             "refine_tol": args.refine,
@@ -134,11 +178,13 @@ def summary_line(traj: Trajectory) -> str:
 
 
 def cmd_solve(args) -> int:
+    _check_outputs(args)
     dyn, limits = _problem(args)
     t0 = time.perf_counter()
     try:
         traj = solve(args.method, dyn, limits, args)
     except PlanningError as err:
+        _raise_if_interrupted(err)
         print(f"no plan: {err}", file=sys.stderr)
         _write_failure(args, dyn, limits, err)
         return EXIT_NO_PLAN
@@ -148,7 +194,27 @@ def cmd_solve(args) -> int:
     return 0
 
 
+def _check_outputs(args) -> list[FsPath]:
+    """Every output file the command names, checked writable before any work is done."""
+    return [check_writable(getattr(args, k)) for k in OUTPUTS if getattr(args, k, None)]
+
+
+def _discard_outputs(args) -> None:
+    """A failed run leaves no earlier run's files under the names it was asked to write."""
+    for k in OUTPUTS:
+        if getattr(args, k, None):
+            remove_quietly(getattr(args, k))
+
+
+def _raise_if_interrupted(err: PlanningError) -> None:
+    """Ipopt turns Ctrl-C into NonIpopt_Exception_Thrown: a failure that is an interrupt."""
+    if _SIGINT["received"] or err.status == Status.INTERRUPTED:
+        raise KeyboardInterrupt from err
+
+
 def _write_failure(args, dyn, limits, err: PlanningError) -> None:
+    """Exit 3: the --json gets the failure report (status, message), nothing else is left."""
+    _discard_outputs(args)
     if args.json:
         report = {
             "robot": dyn.robot.name,
@@ -158,34 +224,37 @@ def _write_failure(args, dyn, limits, err: PlanningError) -> None:
             "status": str(err.status),
             "message": err.message,
         }
-        FsPath(args.json).write_text(json.dumps(report, indent=2, default=str))
+        with atomic_write(args.json) as fh:
+            json.dump(report, fh, indent=2, default=str)
 
 
 def _export(traj: Trajectory, args) -> None:
-    for name in ("json", "csv", "plot"):
-        if getattr(args, name, None):
-            FsPath(getattr(args, name)).parent.mkdir(parents=True, exist_ok=True)
-    if args.json:
-        traj.to_json(args.json)
-    if args.csv:
-        traj.to_csv(args.csv, rate_hz=args.rate)
-    if args.plot:
-        from spctom_casadi.analysis import plots
+    """Every output of a certified plan, published together once all are written."""
+    targets = [getattr(args, k) for k in OUTPUTS if getattr(args, k, None)]
+    with StagedOutputs(targets) as out:
+        if args.json:
+            traj.to_json(out.temporary(args.json))
+        if args.csv:
+            traj.to_csv(out.temporary(args.csv), rate_hz=args.rate)
+        if args.plot:
+            from spctom_casadi.analysis import plots
 
-        plots.save(plots.summary(traj), args.plot)
-    for name in ("json", "csv", "plot"):
-        if getattr(args, name, None):
-            print(f"wrote {getattr(args, name)}")
+            plots.save(plots.summary(traj), out.temporary(args.plot))
+    for target in targets:
+        print(f"wrote {target}")
 
 
 def cmd_simulate(args) -> int:
     from spctom_casadi.analysis.simulate import simulate_tracking
 
+    _check_outputs(args)
     dyn, limits = _problem(args)
     try:
         traj = solve(args.method, dyn, limits, args)
     except PlanningError as err:
+        _raise_if_interrupted(err)
         print(f"no plan: {err}", file=sys.stderr)
+        _discard_outputs(args)
         return EXIT_NO_PLAN
     result = simulate_tracking(traj, feedforward=args.feedforward)
     m = result.measures()
@@ -196,20 +265,25 @@ def cmd_simulate(args) -> int:
         f"{m['max_cartesian_error_cm']:.2f} cm, max distance from the path "
         f"{m['max_path_error_cm']:.2f} cm, RMS joint errors [{rms}] deg"
     )
-    if args.json:
-        FsPath(args.json).parent.mkdir(parents=True, exist_ok=True)
-        FsPath(args.json).write_text(json.dumps(m, indent=2, default=float))
-    if args.plot:
-        from spctom_casadi.analysis import plots
+    targets = [getattr(args, k) for k in ("json", "plot") if getattr(args, k, None)]
+    with StagedOutputs(targets) as out:
+        if args.json:
+            out.temporary(args.json).write_text(json.dumps(m, indent=2, default=float))
+        if args.plot:
+            from spctom_casadi.analysis import plots
 
-        plots.save(plots.tracking(result), args.plot)
+            plots.save(plots.tracking(result), out.temporary(args.plot))
     return 0
 
 
 def cmd_study(args) -> int:
     from spctom_casadi.studies.runner import run_studies
 
-    return run_studies(args.name, FsPath(args.out), progress=_progress)
+    out = FsPath(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"study --out {out} is a file, not a folder")
+    check_writable(out / "report.md")
+    return run_studies(args.name, out, progress=_progress)
 
 
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
@@ -221,12 +295,14 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
         "time-optimal; ftm: the thesis's spline + Flexible Tolerance Method; "
         "quintic: the slowest-safe quintic baseline",
     )
-    p.add_argument("--intervals", type=int, default=200, help="Ipopt grid size N")
-    p.add_argument("--refine", type=float, help="Ipopt: double N until T changes < REFINE")
+    p.add_argument("--intervals", type=INTERVALS, default=200, help="Ipopt grid size N")
+    p.add_argument(
+        "--refine", type=REFINE, help="Ipopt: double N until T changes by < REFINE (relative)"
+    )
     p.add_argument(
         "--guess", default="quintic", choices=("quintic", "pctom"), help="Ipopt initial guess"
     )
-    p.add_argument("--grid", type=int, help="PCTOM s-grid intervals (default 1000)")
+    p.add_argument("--grid", type=GRID, help="PCTOM s-grid intervals (default 1000)")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -250,7 +326,7 @@ def parser() -> argparse.ArgumentParser:
         "spctom coefficients --robot elbow --path parabolic --points 101 --csv c.csv",
     )
     _add_problem(p, limits=False)
-    p.add_argument("--points", type=int, default=11, help="grid points in s (default 11)")
+    p.add_argument("--points", type=POINTS, default=11, help="grid points in s (default 11)")
     p.add_argument("--csv", help="write every coefficient on the grid to CSV")
     p = add(
         "solve",
@@ -262,7 +338,7 @@ def parser() -> argparse.ArgumentParser:
     _add_solver_options(p)
     p.add_argument("--json", help="write the JSON report")
     p.add_argument("--csv", help="write the trajectory (t, s, ..., torques, rates) to CSV")
-    p.add_argument("--rate", type=float, help="CSV sample rate [Hz], e.g. 200 for a controller")
+    p.add_argument("--rate", type=RATE, help="CSV sample rate [Hz], e.g. 200 for a controller")
     p.add_argument("--plot", help="write the summary figure (PNG)")
     p = add(
         "simulate",
@@ -299,15 +375,52 @@ COMMANDS = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(argv)
     try:
-        return COMMANDS[args.command](args)
-    except (ModelFileError, PathError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        args = parser().parse_args(argv)
+    except SystemExit as stop:  # a refused option (exit 2): no stale outputs either
+        if stop.code:
+            _discard_outputs(_output_options(argv))
+        raise
+    with _watching_sigint():
+        try:
+            return COMMANDS[args.command](args)
+        except (ModelFileError, PathError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            _discard_outputs(args)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("interrupted: nothing written", file=sys.stderr)
+            _discard_outputs(args)
+            return EXIT_INTERRUPTED
+
+
+def _output_options(argv: list[str] | None) -> argparse.Namespace:
+    """The output names of a command line whose other options are refused."""
+    p = argparse.ArgumentParser(add_help=False)
+    for k in OUTPUTS:
+        p.add_argument(f"--{k}")
+    return p.parse_known_args(sys.argv[1:] if argv is None else argv)[0]
+
+
+@contextlib.contextmanager
+def _watching_sigint():
+    """Ctrl-C raises KeyboardInterrupt as usual and is remembered, so that a solver which
+    reports it as a failure status (Ipopt) still ends the run with exit 130."""
+
+    def on_sigint(signum, frame):
+        _SIGINT["received"] = True
+        raise KeyboardInterrupt
+
+    _SIGINT["received"] = False
+    try:
+        previous = signal.signal(signal.SIGINT, on_sigint)
+    except ValueError:  # not the main thread: the default handler stays
+        previous = None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 if __name__ == "__main__":

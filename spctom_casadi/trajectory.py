@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from spctom_casadi.atomic import atomic_write
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits, limit_ratio
@@ -217,24 +218,25 @@ class Trajectory:
         for name in ("q", "qd", "qdd", "qddd", "torque", "torque_rate"):
             head += [f"{name}{j + 1}" for j in range(n)]
             cols += list(getattr(smp, name).T)
-        with open(path, "w", newline="") as fh:
+        with atomic_write(path, newline="") as fh:
             w = csv.writer(fh)
             w.writerow(head)
             w.writerows(np.column_stack(cols).tolist())
 
     def save(self, path) -> None:
         """The nodes and diagnostics (NPZ), to be reloaded by :meth:`load` without a solve."""
-        np.savez(
-            path,
-            t=self.t,
-            s=self.s,
-            sd=self.sd,
-            sdd=self.sdd,
-            sddd=self.sddd,
-            method=self.method,
-            status=str(self.status),
-            info=json.dumps(_jsonable(self.info), default=str),
-        )
+        with atomic_write(path, "wb") as fh:
+            np.savez(
+                fh,
+                t=self.t,
+                s=self.s,
+                sd=self.sd,
+                sdd=self.sdd,
+                sddd=self.sddd,
+                method=self.method,
+                status=str(self.status),
+                info=json.dumps(_jsonable(self.info), default=str),
+            )
 
     @classmethod
     def load(cls, path, dynamics: PathDynamics, limits: Limits) -> Trajectory:
@@ -254,7 +256,8 @@ class Trajectory:
         )
 
     def to_json(self, path) -> None:
-        with open(path, "w") as fh:
+        """The :meth:`report`, written atomically."""
+        with atomic_write(path) as fh:
             json.dump(self.report(), fh, indent=2)
 
 

@@ -246,7 +246,8 @@ def test_iteration_and_evaluation_limits():
 
 def test_progress_and_keyboard_interrupt():
     # progress(iteration, best_f, phi) each iteration; Phi <= Phi(0) = 0.2 and non-increasing
-    # within the first pass; a KeyboardInterrupt returns the best so far.
+    # within the first pass; a KeyboardInterrupt is not swallowed: it stops the
+    # optimizer at once (the CLI maps it to exit 130).
     calls = []
 
     def progress(k, best_f, phi):
@@ -254,13 +255,11 @@ def test_progress_and_keyboard_interrupt():
         if k == 30:
             raise KeyboardInterrupt
 
-    r = minimize_ftm(rosen_suzuki_f, np.zeros(4), inequality=rosen_suzuki_g, progress=progress)
-    assert r.status == "interrupted"
+    with pytest.raises(KeyboardInterrupt):
+        minimize_ftm(rosen_suzuki_f, np.zeros(4), inequality=rosen_suzuki_g, progress=progress)
     assert [c[0] for c in calls] == list(range(31))
-    assert r.iterations == 31 and r.history == [c[1] for c in calls]
     phis = [c[2] for c in calls]
     assert phis[0] <= 0.2 and all(b <= a for a, b in zip(phis, phis[1:], strict=False))
-    assert r.f <= calls[0][1] and r.violation <= phis[-1]
 
 
 def test_phi_a17_default_kappa_and_phi0():

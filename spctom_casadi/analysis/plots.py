@@ -29,6 +29,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from spctom_casadi.atomic import atomic_write
 from spctom_casadi.problem import curves
 from spctom_casadi.problem.limits import Limits, limit_ratio
 from spctom_casadi.trajectory import Trajectory
@@ -50,10 +51,12 @@ KNOT = {"marker": "s", "ls": "none", "mec": "black", "ms": 6}  # FTM knots
 
 
 def save(fig: Figure, path) -> FsPath:
-    """Write ``fig`` as a PNG at :data:`DPI`, creating the folder; returns the path."""
+    """Write ``fig`` as a PNG at :data:`DPI`, creating the folder; returns the path. Atomic:
+    a failed or interrupted save leaves no partial PNG."""
     path = FsPath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI, format="png")
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, dpi=DPI, format="png")
     return path
 
 

@@ -58,7 +58,7 @@ class FTMResult:
     feasible: bool
     iterations: int
     evaluations: int
-    status: str  # converged | max_iterations | max_evaluations | infeasible | interrupted
+    status: str  # converged | max_iterations | max_evaluations | infeasible
     message: str
     history: list[float] = field(default_factory=list)
 
@@ -409,9 +409,10 @@ def minimize_ftm(
     polyhedron and Phi(0) (a Nelder-Mead polyhedron can collapse against the constraints);
     status "converged" once a pass improves f by no more than ``tol (1 + |f|)``. Otherwise
     "max_iterations" (summed over the passes), "max_evaluations", "infeasible" (no vertex
-    could be made near-feasible) or "interrupted" (KeyboardInterrupt); the best point so far
-    is returned. ``rng`` (seed or Generator; None means seed 0) draws the rotations and the
-    orientation of the T-minimization simplices, the only random choices: a seed fixes the run.
+    could be made near-feasible); the best point so far is returned. Ctrl-C is not caught:
+    it stops the whole solve at once. ``rng`` (seed or Generator; None means seed 0) draws
+    the rotations and the orientation of the T-minimization simplices, the only random
+    choices: a seed fixes the run.
     ``progress(iteration, best_f, phi)`` is called after every iteration (0-based).
     """
     x0 = np.asarray(x0, dtype=float).ravel()
@@ -425,6 +426,4 @@ def minimize_ftm(
         status, message = _passes(ev, s, x0, step, float(phi0), tol, run)
     except _BudgetExhausted:
         status, message = "max_evaluations", "evaluation limit reached"
-    except KeyboardInterrupt:
-        status, message = "interrupted", "KeyboardInterrupt"
     return _result(ev, s, tol, status, message)
