@@ -8,6 +8,7 @@ the file and the line.
 
 from __future__ import annotations
 
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path as FsPath
@@ -24,6 +25,8 @@ from spctom_casadi.model.urdf import load_urdf
 from spctom_casadi.problem.limits import Limits
 
 KINDS = ("robots", "paths", "limits")
+NONE = "none"  # the explicit "no limit" of an optional limit (TOML has no null)
+S_CHECK = np.linspace(0.0, 1.0, 2001)  # where a path's r(s) must be finite (PathDynamics' grid)
 
 
 class _File:
@@ -31,7 +34,14 @@ class _File:
 
     def __init__(self, kind: str, name_or_path: str | FsPath) -> None:
         self.path = _locate(kind, name_or_path)
-        self.text = self.path.read_text()
+        try:
+            self.text = self.path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as err:
+            raise ModelFileError(
+                f"{self.path}: not a text (UTF-8 TOML) {kind[:-1]} file (byte {err.start})"
+            ) from err
+        except OSError as err:
+            raise ModelFileError(f"{self.path}: cannot be read ({err.strerror})") from err
         try:
             self.data = tomllib.loads(self.text)
         except tomllib.TOMLDecodeError as err:
@@ -42,6 +52,65 @@ class _File:
             if snippet and snippet in line:
                 return i
         return None
+
+    def where(self, key: str) -> str:
+        """``file, line k`` of the line that sets ``key`` (``file`` if it is not found)."""
+        pattern = re.compile(rf"^\s*{re.escape(key)}\s*=")
+        for i, line in enumerate(self.text.splitlines(), start=1):
+            if pattern.match(line):
+                return f"{self.path}, line {i}"
+        return str(self.path)
+
+    def names(self, key: str) -> list[str]:
+        """A non-empty list of distinct names (the joints)."""
+        value = self.get(key)
+        if (
+            not isinstance(value, list)
+            or not value
+            or not all(isinstance(v, str) and v for v in value)
+        ):
+            raise ModelFileError(
+                f"{self.where(key)}: {key} must be a list of names, e.g. "
+                f'["waist", "shoulder", "elbow"], got {value!r}'
+            )
+        if len(set(value)) != len(value):
+            raise ModelFileError(f"{self.where(key)}: {key} repeats a name: {value!r}")
+        return value
+
+    def table(self, key: str, value, n: int, row: int | None = None) -> list:
+        """A list of ``n`` entries (``row``: the row's 4 DH values or n M entries)."""
+        if not isinstance(value, list) or len(value) != n:
+            what = key if row is None else f"{key} row {row + 1}"
+            got = len(value) if isinstance(value, list) else repr(value)
+            raise ModelFileError(f"{self.where(key)}: {what} needs {n} entries, got {got}")
+        return value
+
+    def numbers(self, key: str, value, n: int | None = None, optional=False) -> np.ndarray:
+        """Finite numbers, one per joint: a limit, a friction coefficient."""
+        if not isinstance(value, list) or not value:
+            raise ModelFileError(
+                f"{self.where(key)}: {key} must be a list of numbers, one per joint, got {value!r}"
+            )
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ModelFileError(f"{self.where(key)}: {key} entry {v!r} is not a number")
+        x = np.asarray(value, float)
+        if not np.all(np.isfinite(x)):
+            raise ModelFileError(
+                f"{self.where(key)}: {key} must be finite, got {value}"
+                + (f' (write {key} = "{NONE}" for no limit)' if optional else "")
+            )
+        if n is not None and x.size != n:
+            raise ModelFileError(
+                f"{self.where(key)}: {key} has {x.size} entries, the robot has {n} joints"
+            )
+        return x
+
+    def optional_numbers(self, key: str, value) -> np.ndarray | None:
+        """An optional limit: absent or ``"none"`` is no limit."""
+        if value is None or (isinstance(value, str) and value.strip().lower() == NONE):
+            return None
+        return self.numbers(key, value, optional=True)
 
     def get(self, *keys: str, default=...):
         node = self.data
@@ -54,6 +123,8 @@ class _File:
         return node
 
     def expr(self, value, symbols: dict):
+        if isinstance(value, bool):  # TOML true/false are not numbers (Python says 1, 0)
+            raise ModelFileError(f"{self.path}: expected a number or expression, got {value!r}")
         if isinstance(value, int | float):
             return ca.SX(float(value))
         if not isinstance(value, str):
@@ -87,21 +158,27 @@ def load_robot(name_or_path: str | FsPath) -> Robot:
     if FsPath(name_or_path).suffix == ".urdf":
         return load_urdf(name_or_path)
     f = _File("robots", name_or_path)
-    joints = list(f.get("joints"))
+    _refuse_other_kind(f, "robot", ("torque", "position"))
+    joints = f.names("joints")
     n = len(joints)
     q = ca.SX.sym("q", n)
     symbols = {f"q{i + 1}": q[i] for i in range(n)}
     try:
         M = ca.vertcat(
-            *[ca.horzcat(*[f.expr(e, symbols) for e in row]) for row in f.get("dynamics", "M")]
+            *[
+                ca.horzcat(*[f.expr(e, symbols) for e in f.table("M", row, n, i)])
+                for i, row in enumerate(f.table("M", f.get("dynamics", "M"), n))
+            ]
         )
-        G = ca.vertcat(*[f.expr(e, symbols) for e in f.get("dynamics", "G")])
-        dh = [DHRow(*[float(f.expr(v, {})) for v in row]) for row in f.get("kinematics", "dh")]
-    except (ExpressionError, TypeError) as err:
+        G = ca.vertcat(*[f.expr(e, symbols) for e in f.table("G", f.get("dynamics", "G"), n)])
+        dh = [
+            DHRow(*[float(f.expr(v, {})) for v in f.table("dh", row, 4, i)])
+            for i, row in enumerate(_rows(f, "dh", f.get("kinematics", "dh")))
+        ]
+    except ExpressionError as err:
         raise ModelFileError(str(err)) from err
     _check_mass_matrix(ca.Function("M", [q], [M]), n, f.path)
     elbow = ElbowIK.from_dh(dh) if f.get("kinematics", "ik", default=None) == "elbow" else None
-    fric = f.get("friction", default=None)
     return Robot(
         name=f.get("name"),
         n=n,
@@ -111,12 +188,41 @@ def load_robot(name_or_path: str | FsPath) -> Robot:
         elbow=elbow,
         joint_names=joints,
         default_branch=f.get("kinematics", "default_branch", default="up"),
-        friction=None
-        if fric is None
-        else Friction(np.asarray(fric["coulomb"], float), np.asarray(fric["viscous"], float)),
+        friction=_friction(f, n),
         description=f.get("description", default=""),
         source=str(f.path),
     )
+
+
+def _rows(f: _File, key: str, value) -> list:
+    if not isinstance(value, list) or not value:
+        raise ModelFileError(f"{f.where(key)}: {key} must be a list of rows, got {value!r}")
+    return value
+
+
+def _friction(f: _File, n: int) -> Friction | None:
+    """[friction] coulomb and viscous, n finite non-negative entries each (or no table)."""
+    table = f.get("friction", default=None)
+    if table is None:
+        return None
+    if not isinstance(table, dict) or set(table) != {"coulomb", "viscous"}:
+        got = sorted(table) if isinstance(table, dict) else repr(table)
+        raise ModelFileError(f"{f.path}: [friction] needs coulomb and viscous, got {got}")
+    values = {k: f.numbers(k, table[k], n) for k in ("coulomb", "viscous")}
+    for k, v in values.items():
+        if np.any(v < 0):
+            raise ModelFileError(f"{f.where(k)}: friction {k} must be >= 0, got {v.tolist()}")
+    return Friction(values["coulomb"], values["viscous"])
+
+
+def _refuse_other_kind(f: _File, kind: str, foreign: tuple[str, ...]) -> None:
+    """A file of another kind (a robot file given as the limits file, ...) said plainly."""
+    other = {"joints": "robot", "dynamics": "robot", "torque": "limits", "position": "path"}
+    for key in foreign:
+        if key in f.data:
+            raise ModelFileError(
+                f"{f.path}: this is a {other[key]} file (it has {key!r}), not a {kind} file"
+            )
 
 
 def _check_mass_matrix(M: ca.Function, n: int, path: FsPath) -> None:
@@ -132,14 +238,18 @@ def _check_mass_matrix(M: ca.Function, n: int, path: FsPath) -> None:
 def load_path(name_or_path: str | FsPath) -> Path:
     """A Cartesian path from a built-in name ('parabolic', 'circular', 'line') or a file."""
     f = _File("paths", name_or_path)
+    _refuse_other_kind(f, "path", ("joints", "dynamics", "torque"))
     s = ca.SX.sym("s")
     pos = f.get("position")
+    if not isinstance(pos, dict):
+        raise ModelFileError(f"{f.where('position')}: [position] must be a table of x, y, z")
     try:
         r = ca.vertcat(
             *[f.expr(pos[k], {"s": s}) if k in pos else _missing(f, k) for k in ("x", "y", "z")]
         )
     except ExpressionError as err:
         raise ModelFileError(str(err)) from err
+    _check_finite_path(f, ca.Function("r", [s], [r]))
     return Path(
         f.get("name"),
         lambda x: ca.substitute(r, s, x),
@@ -147,6 +257,22 @@ def load_path(name_or_path: str | FsPath) -> Path:
         description=f.get("description", default=""),
         source=str(f.path),
     )
+
+
+def _check_finite_path(f: _File, r: ca.Function) -> None:
+    """r(s) must be a number on all of [0, 1] (``log(s)`` at s = 0 is not), checked on a grid
+    before any IK or dynamics is derived from it."""
+    values = np.asarray(r.map(S_CHECK.size)(S_CHECK))
+    bad = np.flatnonzero(~np.all(np.isfinite(values), axis=0))
+    if bad.size:
+        k = int(bad[0])
+        axis = "xyz"[int(np.flatnonzero(~np.isfinite(values[:, k]))[0])]
+        line = f.line_of(str(f.get("position")[axis]))
+        raise ModelFileError(
+            f"{f.path}{'' if line is None else f', line {line}'}: {axis}(s) is not a finite "
+            f"number at s = {S_CHECK[k]:.4f} ({values[:, k].tolist()}); a path must be "
+            "defined on all of [0, 1]"
+        )
 
 
 def _missing(f: _File, key: str):
@@ -166,25 +292,25 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
     symmetric) apply to every set.
     """
     f = _File("limits", robot_or_path)
-    torque = np.asarray(f.get("torque"), float)
-    tmin = np.asarray(f.get("torque_min", default=-torque), float)
-    sets = f.get("jerk", default={})
+    _refuse_other_kind(f, "limits", ("joints", "dynamics", "position"))
+    torque = f.numbers("torque", f.get("torque"))
+    tmin = _optional_min(f, "torque_min", f.get("torque_min", default=None), torque)
+    sets = _limit_sets(f)
     src = str(f.path)
     if set_name is not None and set_name not in sets:
         raise ModelFileError(f"{src}: no limit set {set_name!r}; sets: {', '.join(sets)}")
     joint = {
-        k: None if f.get(key, default=None) is None else np.asarray(f.get(key), float)
+        k: f.optional_numbers(key, f.get(key, default=None))
         for k, key in (
             ("velocity_max", "velocity"),
             ("acceleration_max", "acceleration"),
             ("joint_jerk_max", "joint_jerk"),
         )
     }
+    jmin, jerk = (None, None) if set_name is None else _jerk_set(f, sets, set_name)
     try:
-        if set_name is None:
-            return Limits(tmin, torque, name="torque", **joint).validated(src)
-        jerk = np.asarray(sets[set_name], float)
-        jmin = np.asarray(f.get("jerk_min", set_name, default=-jerk), float)
+        if jerk is None:
+            return Limits(tmin, torque, name=set_name or "torque", **joint).validated(src)
         return Limits(tmin, torque, jmin, jerk, set_name, **joint).validated(
             f"{src}, set {set_name!r}"
         )
@@ -192,5 +318,32 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
         raise ModelFileError(str(err)) from err
 
 
+def _jerk_set(f: _File, sets: dict, name: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(jerk_min, jerk_max) of one named set; (None, None) for a set = "none"."""
+    jerk = f.optional_numbers(name, sets[name])
+    if jerk is None:
+        return None, None
+    mins = f.get("jerk_min", default={})
+    if not isinstance(mins, dict):
+        raise ModelFileError(f"{f.where('jerk_min')}: jerk_min must be a table of named sets")
+    return _optional_min(f, name, mins.get(name), jerk), jerk
+
+
+def _optional_min(f: _File, key: str, value, maximum: np.ndarray) -> np.ndarray:
+    """A min limit: given, or -max (symmetric limits)."""
+    return -maximum if value is None else f.numbers(key, value)
+
+
+def _limit_sets(f: _File) -> dict:
+    """[jerk]: named sets, each a list of torque-rate limits or "none" (torque only)."""
+    sets = f.get("jerk", default={})
+    if not isinstance(sets, dict):
+        raise ModelFileError(
+            f"{f.where('jerk')}: jerk must be a table of named sets ([jerk] then "
+            f"medium = [500, 500, 100]), got {sets!r}"
+        )
+    return sets
+
+
 def limit_set_names(robot_or_path: str | FsPath) -> list[str]:
-    return list(_File("limits", robot_or_path).get("jerk", default={}))
+    return list(_limit_sets(_File("limits", robot_or_path)))

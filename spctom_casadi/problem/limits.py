@@ -124,6 +124,10 @@ class Limits:
 def _check_pair(lo: np.ndarray, hi: np.ndarray, what: str, source: str, n: int) -> None:
     if lo.size != n or hi.size != n:
         raise ValueError(f"{source}: {what} min/max need {n} entries each")
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):  # NaN passes lo < hi
+        raise ValueError(
+            f"{source}: {what} limits must be finite, got min {lo.tolist()}, max {hi.tolist()}"
+        )
     bad = np.flatnonzero(lo >= hi)
     if bad.size:
         j = int(bad[0])
