@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from spctom_casadi.errors import PathError
+from spctom_casadi.errors import ModelFileError, PathError
 from spctom_casadi.model.branches import Touch, find_touches, signed_root
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.path import Path
@@ -112,6 +112,7 @@ class PathDynamics:
         )
         self._mapped: dict[int, ca.Function] = {}
         self._check_joint_rates(max_joint_rate)
+        check_mass_matrix(self)
 
     def _joint_path(self) -> ca.SX:
         if isinstance(self.path, JointPath):
@@ -169,6 +170,13 @@ class PathDynamics:
         # e.g. q1 flipping by pi where a line crosses the base axis off the grid.
         mean = np.max(np.abs(np.diff(co.q, axis=0)), axis=1) / np.diff(grid)
         rate[1:] = np.maximum(rate[1:], mean)
+        undefined = np.flatnonzero(~np.all(np.isfinite(co.q) & np.isfinite(co.dq), axis=1))
+        if undefined.size:  # NaN is not a singular pose: the IK or an expression fails there
+            raise PathError(
+                f"{self.path.source}: q(s) of path {self.path.name!r} on robot "
+                f"{self.robot.name!r} is not a number at s = {grid[undefined[0]]:.4f}: "
+                "the path is undefined there (an expression such as log or sqrt, or the IK)"
+            )
         bad = np.flatnonzero(~np.isfinite(rate) | (rate > bound))
         if bad.size:
             raise PathError(
@@ -195,3 +203,25 @@ class PathDynamics:
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""
         return self.evaluate([s])
+
+
+def check_mass_matrix(dyn: PathDynamics, grid: np.ndarray | None = None) -> None:
+    """M(q(s)) must be positive definite along the path (B-1: the kinetic energy qd' M qd /
+    2 is positive for every qd != 0); a wrong sign or entry in a model file is otherwise
+    planned on. Checked by the eigenvalues of M on a grid of s (2001 points by default).
+    """
+    grid = np.linspace(0.0, 1.0, 2001) if grid is None else np.asarray(grid, float)
+    rob = dyn.robot
+    M = ca.substitute(rob.M_fun(rob.q), rob.q, dyn.q_expr)
+    values = np.asarray(ca.Function("M_path", [dyn.s], [ca.vec(M)]).map(grid.size)(grid))
+    mats = values.T.reshape(grid.size, dyn.n, dyn.n)
+    eig = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))
+    # relative to the largest: a singular M (an eigenvalue at rounding level) is refused too
+    bad = np.flatnonzero(~(eig[:, 0] > 1e-9 * np.abs(eig).max(axis=1)))
+    if bad.size:
+        k = int(bad[0])
+        raise ModelFileError(
+            f"{rob.source}: the mass matrix M of robot {rob.name!r} is not positive definite "
+            f"on path {dyn.path.name!r} at s = {grid[k]:.4f} (smallest eigenvalue "
+            f"{eig[k, 0]:.4g}): a wrong sign or entry in M?"
+        )
