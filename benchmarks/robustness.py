@@ -1,6 +1,8 @@
 """A robustness suite in the spirit of toppra's: named problems x solvers, each result either
-certified (re-checked here on a resampling four times denser than the solver's own) or a
-clear failure status; never a silent violation.
+certified or a clear failure status; never a silent violation. Each plan is re-checked twice:
+by the package's certificate on a resampling four times denser than the solver's own, and
+independently of it (:func:`independent_ratios`): torques by the robot's inverse dynamics on
+the resampled joint trajectory q(t), torque rates by differencing those torques in time.
 
 Problems: the thesis cases at tight and loose limits, random smooth joint-space paths on
 the three robots (elbow, SCORBOT, the UR5-like URDF of the tests), a near-singular pass by
@@ -28,7 +30,8 @@ from spctom_casadi.model.files import load_limits, load_path, load_robot
 from spctom_casadi.model.joint_path import waypoint_path
 from spctom_casadi.model.path import Path
 from spctom_casadi.problem.dynamics import PathDynamics
-from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.trajectory import Trajectory
 
 UR5 = FsPath(__file__).resolve().parents[1] / "tests" / "data" / "ur5.urdf"  # a checkout tool
 
@@ -49,10 +52,49 @@ class Outcome:
     worst_ratio: float | None
     seconds: float
     message: str = ""
+    independent_ratio: float | None = None  # worst of independent_ratios
 
     @property
     def silent_violation(self) -> bool:
-        return self.status == "success" and (self.worst_ratio is None or self.worst_ratio > 1.001)
+        ratios = (self.worst_ratio, self.independent_ratio)
+        return self.status == "success" and any(r is None or r > 1.001 for r in ratios)
+
+
+RESAMPLE_POINTS = 4001  # uniform in t: 0.5 ms apart for a 2 s motion
+
+
+def _inverse_dynamics(robot, points: int) -> ca.Function:
+    """(q, qd, qdd) columns -> M(q) qdd + C(q, qd) qd + G(q) (B-1), the robot's own
+    functions, mapped over ``points`` samples."""
+    q, qd, qdd = (ca.SX.sym(k, robot.n) for k in ("q", "qd", "qdd"))
+    f = ca.Function("id", [q, qd, qdd], [robot.inverse_dynamics(q, qd, qdd)])
+    return f.map(points)
+
+
+def independent_torques(traj: Trajectory, t: np.ndarray) -> np.ndarray:
+    """Torques at times t by the robot's inverse dynamics on the resampled joint trajectory
+    q(t), qd(t), qdd(t) (plus the planned friction, if any): no path coefficient used."""
+    smp = traj.sample(t)
+    dyn = traj.dynamics
+    torque = np.asarray(_inverse_dynamics(dyn.robot, t.size)(smp.q.T, smp.qd.T, smp.qdd.T)).T
+    return torque + dyn.robot.friction.torque(smp.qd) if dyn.plan_friction else torque
+
+
+def independent_ratios(traj: Trajectory, points: int = RESAMPLE_POINTS) -> dict[str, float]:
+    """Worst torque and torque-rate ratios without the path coefficients A, B, Cg, a..d.
+
+    Torques by :func:`independent_torques` uniformly in time, torque rates the central
+    differences of those torques. A difference quotient over [t - h, t + h] is the mean of
+    dT/dt there, so it never exceeds the worst rate (no tolerance is needed for it), and a
+    violation wider than a step shows in it.
+    """
+    t = np.linspace(traj.t[0], traj.t[-1], points)
+    torque, lim = independent_torques(traj, t), traj.limits
+    ratios = {"torque": float(np.max(limit_ratio(torque, lim.torque_min, lim.torque_max)))}
+    if lim.has_jerk:
+        rate = (torque[2:] - torque[:-2]) / (t[2:] - t[:-2])[:, None]
+        ratios["torque_rate"] = float(np.max(limit_ratio(rate, lim.jerk_min, lim.jerk_max)))
+    return ratios
 
 
 def _thesis(path: str, limits: str, scale: float = 1.0):
@@ -129,7 +171,8 @@ def _solve(method: str, dyn: PathDynamics, limits: Limits, quick: bool):
 
 
 def run_one(problem: Problem, method: str, quick: bool = False) -> Outcome:
-    """Solve, then re-check independently on a 4x denser resampling than the solvers use."""
+    """Solve, then re-check: the certificate on a 4x denser resampling than the solvers use,
+    and :func:`independent_ratios`."""
     t0 = time.perf_counter()
     try:
         dyn, limits = problem.build()
@@ -141,7 +184,16 @@ def run_one(problem: Problem, method: str, quick: bool = False) -> Outcome:
         )
     seconds = time.perf_counter() - t0
     check = traj.check(per_interval=32)
-    return Outcome(problem.name, method, str(traj.status), traj.motion_time, check.worst, seconds)
+    independent = max(independent_ratios(traj).values())
+    return Outcome(
+        problem.name,
+        method,
+        str(traj.status),
+        traj.motion_time,
+        check.worst,
+        seconds,
+        independent_ratio=independent,
+    )
 
 
 METHODS = ("pctom", "ipopt", "quintic")  # the FTM's ~40 s multi-start is left out
@@ -155,7 +207,8 @@ def run_suite(quick: bool = False, progress=print) -> list[Outcome]:
             progress(
                 f"{o.problem:<22} {o.method:<8} {o.status:<16} "
                 f"T={o.motion_time if o.motion_time is None else round(o.motion_time, 4)}"
-                f" worst={o.worst_ratio} ({o.seconds:.1f} s) {o.message}"
+                f" worst={o.worst_ratio} independent={o.independent_ratio}"
+                f" ({o.seconds:.1f} s) {o.message}"
             )
             out.append(o)
     return out
@@ -163,7 +216,16 @@ def run_suite(quick: bool = False, progress=print) -> list[Outcome]:
 
 def write_table(outcomes: list[Outcome], stem: FsPath) -> None:
     """The committed results table (Markdown and CSV) that a change is compared against."""
-    head = ["problem", "method", "status", "motion_time", "worst_ratio", "seconds", "message"]
+    head = [
+        "problem",
+        "method",
+        "status",
+        "motion_time",
+        "worst_ratio",
+        "independent_ratio",
+        "seconds",
+        "message",
+    ]
     rows = [
         [
             o.problem,
@@ -171,6 +233,7 @@ def write_table(outcomes: list[Outcome], stem: FsPath) -> None:
             o.status,
             o.motion_time,
             o.worst_ratio,
+            o.independent_ratio,
             round(o.seconds, 2),
             o.message,
         ]

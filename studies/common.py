@@ -6,12 +6,23 @@ import csv
 import hashlib
 import json
 import sys
+import zipfile
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
-from spctom_casadi import Limits, PathDynamics, load_limits, load_path, load_robot, solvers
+from spctom_casadi import (
+    Limits,
+    PathDynamics,
+    __version__,
+    load_limits,
+    load_path,
+    load_robot,
+    solvers,
+)
+from spctom_casadi.atomic import atomic_write
 from spctom_casadi.errors import PlanningError
+from spctom_casadi.model.files import model_file
 
 # Thesis figures (REFERENCE.md section 7), keyed by (path, knots, limit set).
 from spctom_casadi.trajectory import Trajectory
@@ -62,22 +73,28 @@ class StudyContext:
 
     def table(self, name: str, headers: list[str], rows: list[list]) -> str:
         """Write CSV and Markdown tables; return the Markdown."""
-        with open(self.out / "tables" / f"{name}.csv", "w", newline="") as fh:
+        with atomic_write(self.out / "tables" / f"{name}.csv", newline="") as fh:
             csv.writer(fh).writerows([headers, *rows])
         md = "| " + " | ".join(headers) + " |\n|" + "---|" * len(headers) + "\n"
         md += "".join("| " + " | ".join(_fmt(v) for v in r) + " |\n" for r in rows)
-        (self.out / "tables" / f"{name}.md").write_text(md)
+        with atomic_write(self.out / "tables" / f"{name}.md") as fh:
+            fh.write(md)
         return md
 
     def solve(
         self, method: str, path: str, limits: str | None, scale: float = 1.0, **kwargs
     ) -> Trajectory | PlanningError:
-        """A solve, cached on disk by its arguments (studies share solutions)."""
+        """A solve, cached on disk by its arguments, the model files' contents and the package
+        version (studies share solutions); a cached plan is re-certified before it is used."""
         dyn, lim = problem(path), problem_limits(path, limits, scale)
-        key = json.dumps([method, path, limits, scale, sorted(kwargs.items())], default=str)
+        key = json.dumps(
+            [method, path, limits, scale, sorted(kwargs.items()), model_digest(path), __version__],
+            default=str,
+        )
         cache = self.out / "cache" / (hashlib.sha1(key.encode()).hexdigest()[:16] + ".npz")
-        if cache.exists():
-            return Trajectory.load(cache, dyn, lim)
+        cached = self._cached(cache, dyn, lim)
+        if cached is not None:
+            return cached
         self.progress(f"  solving {method} {path} {limits} x{scale:g} {kwargs or ''}")
         try:
             traj = solvers.solve(method, dyn, lim, **kwargs)
@@ -86,10 +103,33 @@ class StudyContext:
         traj.save(cache)
         return traj
 
+    def _cached(self, cache: Path, dyn: PathDynamics, lim: Limits) -> Trajectory | None:
+        """The cached plan, re-certified; None (with a warning) when it is absent, unreadable
+        (a truncated file) or fails the certificate (a tampered or stale file)."""
+        if not cache.exists():
+            return None
+        try:
+            return Trajectory.load(cache, dyn, lim).certified()
+        except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as err:
+            reason = f"unreadable ({type(err).__name__}: {err})"
+        except PlanningError as err:
+            reason = f"not certified ({err})"
+        self.progress(f"  warning: cache {cache} {reason}; solving again")
+        cache.unlink(missing_ok=True)
+        return None
+
 
 @cache
 def problem(path: str) -> PathDynamics:
     return PathDynamics(load_robot(ROBOT_OF[path]), load_path(path))
+
+
+def model_digest(path: str) -> str:
+    """SHA-1 of the robot, path and limits files of a thesis case: a changed file is a new
+    problem, whatever its name."""
+    robot = ROBOT_OF[path]
+    files = [model_file("robots", robot), model_file("paths", path), model_file("limits", robot)]
+    return hashlib.sha1(b"".join(f.read_bytes() for f in files)).hexdigest()
 
 
 def problem_limits(path: str, name: str | None, scale: float = 1.0) -> Limits:
@@ -109,5 +149,6 @@ def main_for(module) -> None:
     ctx = StudyContext(out)
     text = f"## {module.TITLE}\n\n" + module.run(ctx)
     name = module.__spec__.name if module.__spec__ else module.__name__  # "__main__" under -m
-    (out / f"{name.rsplit('.', 1)[-1]}.md").write_text(text)
+    with atomic_write(out / f"{name.rsplit('.', 1)[-1]}.md") as fh:
+        fh.write(text)
     print(f"wrote {out}")

@@ -147,6 +147,11 @@ def _locate(kind: str, name_or_path: str | FsPath) -> FsPath:
     return FsPath(str(builtin))
 
 
+def model_file(kind: str, name_or_path: str | FsPath) -> FsPath:
+    """The file a built-in name or a path stands for ('robots', 'paths' or 'limits')."""
+    return _locate(kind, name_or_path)
+
+
 def builtin_names(kind: str) -> list[str]:
     """Names of the built-in files of one kind ('robots', 'paths', 'limits')."""
     folder = resources.files("spctom_casadi.models") / kind
