@@ -102,13 +102,12 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
 def _problem(args) -> tuple[PathDynamics, object]:
     robot_name = args.robot or path_robot(args.path) or "elbow"
     robot = load_robot(robot_name)
-    dyn = PathDynamics(
-        robot, load_path(args.path), branch=args.branch, plan_friction=args.plan_friction
-    )
     limits = None
-    if hasattr(args, "limits"):
+    if hasattr(args, "limits"):  # every file is read and checked before the dynamics are built
         limits = load_limits(_limits_source(args, robot_name), args.limits)
         limits.check_robot(robot.n)
+    path = load_path(args.path)
+    dyn = PathDynamics(robot, path, branch=args.branch, plan_friction=args.plan_friction)
     return dyn, limits
 
 

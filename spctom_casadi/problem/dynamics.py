@@ -112,7 +112,7 @@ class PathDynamics:
         )
         self._mapped: dict[int, ca.Function] = {}
         self._check_joint_rates(max_joint_rate)
-        check_mass_matrix(self)
+        check_model_on_path(self)
 
     def _joint_path(self) -> ca.SX:
         if isinstance(self.path, JointPath):
@@ -205,13 +205,22 @@ class PathDynamics:
         return self.evaluate([s])
 
 
-def check_mass_matrix(dyn: PathDynamics, grid: np.ndarray | None = None) -> None:
+def check_model_on_path(dyn: PathDynamics, grid: np.ndarray | None = None) -> None:
     """M(q(s)) must be positive definite along the path (B-1: the kinetic energy qd' M qd /
-    2 is positive for every qd != 0); a wrong sign or entry in a model file is otherwise
-    planned on. Checked by the eigenvalues of M on a grid of s (2001 points by default).
+    2 is positive for every qd != 0) and every coefficient a number; a wrong sign or entry in
+    a model file is otherwise planned on. Checked by the eigenvalues of M on a grid of s
+    (2001 points by default).
     """
     grid = np.linspace(0.0, 1.0, 2001) if grid is None else np.asarray(grid, float)
-    rob = dyn.robot
+    rob, co = dyn.robot, dyn.evaluate(grid)
+    for name in FIELDS:
+        bad = np.flatnonzero(~np.all(np.isfinite(getattr(co, name)), axis=1))
+        if bad.size:
+            raise ModelFileError(
+                f"{rob.source}: {name}(s) of robot {rob.name!r} on path {dyn.path.name!r} is "
+                f"not a number at s = {grid[bad[0]]:.4f}: an expression of M or G undefined "
+                "there?"
+            )
     M = ca.substitute(rob.M_fun(rob.q), rob.q, dyn.q_expr)
     values = np.asarray(ca.Function("M_path", [dyn.s], [ca.vec(M)]).map(grid.size)(grid))
     mats = values.T.reshape(grid.size, dyn.n, dyn.n)
