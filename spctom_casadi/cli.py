@@ -37,6 +37,7 @@ from spctom_casadi.model.files import (
     load_limits,
     load_path,
     load_robot,
+    model_file,
     path_robot,
 )
 from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
@@ -55,7 +56,8 @@ def _number(kind: type, lo: float, hi: float, unit: str = ""):
         try:
             value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+            noun = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {noun}") from None
         if not (math.isfinite(value) and lo <= value <= hi):
             raise argparse.ArgumentTypeError(f"{text} is outside [{lo:g}, {hi:g}]{unit}")
         return value
@@ -104,8 +106,12 @@ def _problem(args) -> tuple[PathDynamics, object]:
     robot = load_robot(robot_name)
     limits = None
     if hasattr(args, "limits"):  # every file is read and checked before the dynamics are built
-        limits = load_limits(_limits_source(args, robot_name), args.limits)
-        limits.check_robot(robot.n)
+        source = _limits_source(args, robot_name)
+        limits = load_limits(source, args.limits)
+        try:
+            limits.check_robot(robot.n)
+        except ValueError as err:
+            raise ValueError(f"{model_file('limits', source)}: {err}") from err
     path = load_path(args.path)
     dyn = PathDynamics(robot, path, branch=args.branch, plan_friction=args.plan_friction)
     return dyn, limits

@@ -38,7 +38,7 @@ class _File:
             self.text = self.path.read_text(encoding="utf-8")
         except UnicodeDecodeError as err:
             raise ModelFileError(
-                f"{self.path}: not a text (UTF-8 TOML) {kind[:-1]} file (byte {err.start})"
+                f"{self.path}: not a text (UTF-8 TOML) {_noun(kind)} file (byte {err.start})"
             ) from err
         except OSError as err:
             raise ModelFileError(f"{self.path}: cannot be read ({err.strerror})") from err
@@ -129,14 +129,15 @@ class _File:
             return ca.SX(float(value))
         if not isinstance(value, str):
             raise ModelFileError(f"{self.path}: expected a number or expression, got {value!r}")
-        return parse_expression(value, symbols, source=str(self.path), line=self.line_of(value))
+        line = self.line_of(f'"{value}"') or self.line_of(value)  # the quoted text first
+        return parse_expression(value, symbols, source=str(self.path), line=line)
 
 
 def _locate(kind: str, name_or_path: str | FsPath) -> FsPath:
     candidate = FsPath(name_or_path)
     if candidate.suffix == ".toml" or candidate.exists():
         if not candidate.is_file():
-            raise ModelFileError(f"no such {kind[:-1]} file: {candidate}")
+            raise ModelFileError(f"no such {_noun(kind)} file: {candidate}")
         return candidate
     builtin = resources.files("spctom_casadi.models") / kind / f"{name_or_path}.toml"
     if not builtin.is_file():
@@ -150,6 +151,10 @@ def _locate(kind: str, name_or_path: str | FsPath) -> FsPath:
 def model_file(kind: str, name_or_path: str | FsPath) -> FsPath:
     """The file a built-in name or a path stands for ('robots', 'paths' or 'limits')."""
     return _locate(kind, name_or_path)
+
+
+def _noun(kind: str) -> str:
+    return {"robots": "robot", "paths": "path"}.get(kind, kind)
 
 
 def builtin_names(kind: str) -> list[str]:
@@ -235,7 +240,8 @@ def _check_mass_matrix(M: ca.Function, n: int, path: FsPath) -> None:
     rng = np.random.default_rng(0)
     for _ in range(5):
         Mv = np.asarray(M(rng.uniform(-np.pi, np.pi, n)))
-        if not np.allclose(Mv, Mv.T, atol=1e-12, rtol=0):
+        # NaN (an expression undefined at this q) is no asymmetry: the path check names it
+        if not np.allclose(Mv, Mv.T, atol=1e-12, rtol=0, equal_nan=True):
             i, j = np.unravel_index(np.argmax(np.abs(Mv - Mv.T)), Mv.shape)
             raise ModelFileError(f"{path}: M is not symmetric (M{i + 1}{j + 1} != M{j + 1}{i + 1})")
 
@@ -286,7 +292,17 @@ def _missing(f: _File, key: str):
 
 def path_robot(name_or_path: str | FsPath) -> str | None:
     """The robot a path file names as its own (the CLI default), if any."""
-    return _File("paths", name_or_path).get("robot", default=None)
+    f = _File("paths", name_or_path)
+    robot = f.get("robot", default=None)
+    if robot is None:
+        return None
+    if not isinstance(robot, str):
+        raise ModelFileError(f"{f.where('robot')}: robot must be a name, got {robot!r}")
+    try:
+        _locate("robots", robot)
+    except ModelFileError as err:
+        raise ModelFileError(f"{f.where('robot')}: {err}") from err
+    return robot
 
 
 def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Limits:

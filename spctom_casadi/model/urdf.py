@@ -140,7 +140,8 @@ def _floats(text: str | None, count: int, where: str, default: tuple) -> np.ndar
     except ValueError:
         values = np.array([])
     if values.size != count or not np.all(np.isfinite(values)):
-        raise URDFError(f"{where}: expected {count} numbers, got {text!r}")
+        noun = "number" if count == 1 else "numbers"
+        raise URDFError(f"{where}: expected {count} finite {noun}, got {text!r}")
     return values
 
 

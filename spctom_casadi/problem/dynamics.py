@@ -96,7 +96,7 @@ class PathDynamics:
         self.branch = branch or path.branch or robot.default_branch
         if robot.elbow is not None and self.branch not in robot.branches:
             raise ValueError(
-                f"unknown IK branch {self.branch!r} for robot {robot.name!r}; "
+                f"{path.source}: unknown IK branch {self.branch!r} for robot {robot.name!r}; "
                 f"choose one of {tuple(robot.branches)}"
             )
         self.n = robot.n
