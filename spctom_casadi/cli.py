@@ -389,14 +389,23 @@ def main(argv: list[str] | None = None) -> int:
     with _watching_sigint():
         try:
             return COMMANDS[args.command](args)
-        except (ModelFileError, PathError, ValueError) as err:
-            print(f"error: {err}", file=sys.stderr)
-            _discard_outputs(args)
-            return EXIT_BAD_INPUT
-        except KeyboardInterrupt:
-            print("interrupted: nothing written", file=sys.stderr)
-            _discard_outputs(args)
-            return EXIT_INTERRUPTED
+        except BaseException as err:
+            return _failed(args, err)
+
+
+def _failed(args, err: BaseException) -> int:
+    """The exit status of a run that raised; no output of it (or of an earlier run) stays."""
+    # after Ctrl-C any error is the interrupt: CasADi's C code can turn it into SystemError
+    if isinstance(err, KeyboardInterrupt) or (_SIGINT["received"] and isinstance(err, Exception)):
+        print("interrupted: nothing written", file=sys.stderr)
+        _discard_outputs(args)
+        return EXIT_INTERRUPTED
+    if isinstance(err, ModelFileError | PathError | ValueError):
+        print(f"error: {err}", file=sys.stderr)
+        _discard_outputs(args)
+        return EXIT_BAD_INPUT
+    _discard_outputs(args)  # an unexpected error: the traceback is for a bug report
+    raise err
 
 
 def _output_options(argv: list[str] | None) -> argparse.Namespace:

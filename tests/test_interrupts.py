@@ -1,0 +1,73 @@
+"""Ctrl-C during every solver (issue 12): the ``spctom`` process, sent SIGINT while the solver
+runs, exits 130 saying it was interrupted, without a traceback, and leaves no output: the
+stale outputs of an earlier run under the same names are removed and no temporary file stays.
+
+Each run is a real subprocess. So that the signal lands inside the solver however fast it is,
+the child announces the solver's start on stderr and then runs it again and again (a
+PCTOM takes 0.1 s); the test sends SIGINT a moment after the announcement.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+CHILD = r"""
+import sys
+from spctom_casadi import cli, solvers
+from spctom_casadi.solvers.transcription import Transcription
+
+def announced(owner, name):
+    real = getattr(owner, name)
+    def run(*args, **kwargs):
+        print("SOLVER STARTED", file=sys.stderr, flush=True)
+        while True:  # the solver again and again: Ctrl-C must land inside it
+            real(*args, **kwargs)
+    setattr(owner, name, run)
+
+# Ipopt itself for the transcription (its initial guess is a quintic); the dispatch otherwise
+announced(*((Transcription, "solve") if "ipopt" in sys.argv else (solvers, "solve")))
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+# (method, extra options, seconds between the announcement and SIGINT)
+SOLVERS = [
+    ("pctom", ["--grid", "2000"], 0.3),
+    ("quintic", [], 0.3),
+    ("ipopt", ["--intervals", "400"], 0.5),
+    ("ftm", [], 2.0),
+]
+
+
+@pytest.mark.parametrize("method, options, delay", SOLVERS, ids=[s[0] for s in SOLVERS])
+def test_ctrl_c_during_the_solver_exits_130_and_writes_nothing(method, options, delay, tmp_path):
+    stale = [tmp_path / name for name in ("plan.json", "plan.csv", "plan.png")]
+    for f in stale:
+        f.write_text("an earlier run's output")
+    outputs = ["--json", str(stale[0]), "--csv", str(stale[1]), "--plot", str(stale[2])]
+    argv = [sys.executable, "-c", CHILD, "solve", "--method", method, *options, *outputs]
+    child = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        seen = []
+        for line in child.stderr:  # up to the announcement (imports and the model take ~1 s)
+            seen.append(line)
+            if "SOLVER STARTED" in line:
+                break
+        assert child.poll() is None, "".join(seen)
+        time.sleep(delay)
+        sent = time.perf_counter()
+        child.send_signal(signal.SIGINT)
+        # generous: a swallowed Ctrl-C (the FTM's before issue 12) ran on and exited 0
+        out, err = child.communicate(timeout=120)
+    finally:
+        child.kill()  # a child that swallowed the signal must not outlive the test
+    print(f"{method}: exit {child.returncode} {time.perf_counter() - sent:.2f} s after SIGINT")
+    err = "".join(seen) + err
+    assert child.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err, err
+    assert not any(f.exists() for f in stale), "a stale output survived the interrupted run"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], list(tmp_path.iterdir())
