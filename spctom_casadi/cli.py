@@ -400,7 +400,7 @@ def _failed(args, err: BaseException) -> int:
         print("interrupted: nothing written", file=sys.stderr)
         _discard_outputs(args)
         return EXIT_INTERRUPTED
-    if isinstance(err, ModelFileError | PathError | ValueError):
+    if isinstance(err, ModelFileError | PathError | ValueError | OSError):  # OSError: full disk
         print(f"error: {err}", file=sys.stderr)
         _discard_outputs(args)
         return EXIT_BAD_INPUT
