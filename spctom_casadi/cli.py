@@ -410,10 +410,13 @@ def _failed(args, err: BaseException) -> int:
 
 def _output_options(argv: list[str] | None) -> argparse.Namespace:
     """The output names of a command line whose other options are refused."""
-    p = argparse.ArgumentParser(add_help=False)
+    p = argparse.ArgumentParser(add_help=False, exit_on_error=False)
     for k in OUTPUTS:
         p.add_argument(f"--{k}")
-    return p.parse_known_args(sys.argv[1:] if argv is None else argv)[0]
+    try:
+        return p.parse_known_args(sys.argv[1:] if argv is None else argv)[0]
+    except (argparse.ArgumentError, SystemExit):  # e.g. "--json" without its file name
+        return argparse.Namespace()
 
 
 @contextlib.contextmanager

@@ -39,9 +39,10 @@ def cached(ctx):
     return first, _entries(ctx)[0]
 
 
-def _tamper(entry: Path, **changes) -> None:
-    z = dict(np.load(entry))
-    z.update(changes)
+def _tamper(entry: Path, drop: str | None = None, **changes) -> None:
+    """Rewrite a cache entry with arrays changed (or one dropped)."""
+    z = dict(np.load(entry)) | changes
+    z.pop(drop, None)
     with open(entry, "wb") as fh:
         np.savez(fh, **z)
 
@@ -50,20 +51,13 @@ BAD_ENTRIES = {
     "truncated": lambda e: e.write_bytes(e.read_bytes()[: e.stat().st_size // 2]),
     "empty": lambda e: e.write_bytes(b""),
     "garbage": lambda e: e.write_bytes(b"not a zip file at all" * 10),
-    "missing-array": lambda e: _tamper_drop(e, "sdd"),
+    "missing-array": lambda e: _tamper(e, drop="sdd"),
     "bad-status": lambda e: _tamper(e, status=np.array("bogus")),
     "wrong-shapes": lambda e: _tamper(e, sdd=np.zeros(3)),
     # the plan 2x faster: torques ~4x over the limits, still a readable file
     "time-halved": lambda e: _tamper(e, t=0.5 * np.load(e)["t"], sd=2 * np.load(e)["sd"]),
     "torque-over": lambda e: _tamper(e, sd=1.3 * np.load(e)["sd"]),
 }
-
-
-def _tamper_drop(entry: Path, key: str) -> None:
-    z = dict(np.load(entry))
-    del z[key]
-    with open(entry, "wb") as fh:
-        np.savez(fh, **z)
 
 
 @pytest.mark.parametrize("fault", BAD_ENTRIES, ids=list(BAD_ENTRIES))
