@@ -11,7 +11,9 @@ Examples::
     spctom simulate --robot scorbot --path line --method ipopt --limits low
     spctom study all --out results/
 
-Exit status: 0 success, 2 bad input, 3 no plan (the solver's status is printed).
+Exit status: 0 success, 2 bad input, 3 no plan (the solver's status is printed), 130 Ctrl-C.
+The outputs of a run are written atomically and only once it succeeded; a failing run leaves
+no file under its output names (exit 3: only the --json failure report).
 """
 
 from __future__ import annotations

@@ -170,8 +170,8 @@ class PathDynamics:
         # e.g. q1 flipping by pi where a line crosses the base axis off the grid.
         mean = np.max(np.abs(np.diff(co.q, axis=0)), axis=1) / np.diff(grid)
         rate[1:] = np.maximum(rate[1:], mean)
-        undefined = np.flatnonzero(~np.all(np.isfinite(co.q) & np.isfinite(co.dq), axis=1))
-        if undefined.size:  # NaN is not a singular pose: the IK or an expression fails there
+        undefined = np.flatnonzero(~np.all(np.isfinite(co.q), axis=1))
+        if undefined.size:  # no pose at all (an infinite q' is a singular one, below)
             raise PathError(
                 f"{self.path.source}: q(s) of path {self.path.name!r} on robot "
                 f"{self.robot.name!r} is not a number at s = {grid[undefined[0]]:.4f}: "
