@@ -31,7 +31,7 @@ def full_solve(dyn, limits, end_model: str, grid: int) -> dict:
         dyn,
         limits,
         knots=TABLE_4_3,
-        grid=grid,
+        intervals=grid,
         end_model=end_model,
         progress=lambda msg: print("  " + msg, flush=True),
     )
@@ -40,9 +40,9 @@ def full_solve(dyn, limits, end_model: str, grid: int) -> dict:
     return {
         "T": traj.motion_time,
         "seconds": seconds,
-        "evaluations": info["evaluations"],
-        "per_second": info["evaluations"] / seconds,
-        "backoffs": info["backoffs"],
+        "evaluations": info.evaluations,
+        "per_second": info.evaluations / seconds,
+        "backoffs": info.backoffs,
     }
 
 

@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from spctom_casadi import PathDynamics, load_limits, load_path, load_robot
-from spctom_casadi.solvers.pctom import _plan, solve_pctom
+from spctom_casadi.solvers.pctom import plan_pctom, solve_pctom
 
 CASES = [("elbow", "parabolic"), ("elbow", "circular"), ("scorbot", "line")]
 
@@ -94,7 +94,7 @@ def main() -> None:
         t_full, traj = median_ms(lambda: solve_pctom(dyn, limits, N), args.runs)  # noqa: B023
         co = dyn.evaluate(np.linspace(0.0, 1.0, N + 1))
         t_eval, _ = median_ms(lambda: dyn.evaluate(co.s), args.runs)  # noqa: B023
-        t_plan, _ = median_ms(lambda: _plan(dyn, co, limits, 0.0), args.runs)  # noqa: B023
+        t_plan, _ = median_ms(lambda: plan_pctom(dyn, co, limits), args.runs)  # noqa: B023
         print(
             f"{robot} {name}, {N} intervals: PCTOM T = {traj.motion_time:.5f} s; "
             f"solve_pctom {t_full:.1f} ms (evaluation {t_eval:.1f} ms, planning {t_plan:.1f} "

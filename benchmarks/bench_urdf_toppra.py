@@ -33,7 +33,7 @@ from spctom_casadi import PathDynamics
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.urdf import load_urdf
 from spctom_casadi.problem.limits import Limits
-from spctom_casadi.solvers.pctom import _plan, solve_pctom
+from spctom_casadi.solvers.pctom import plan_pctom, solve_pctom
 from spctom_casadi.solvers.transcription import solve_ipopt
 
 URDF = FsPath(__file__).resolve().parents[1] / "tests" / "data" / "ur5.urdf"
@@ -121,7 +121,7 @@ def main() -> None:
     T_ours = traj.motion_time
     co = dyn.evaluate(np.linspace(0.0, 1.0, N + 1))
     t_eval, _ = median_s(lambda: dyn.evaluate(co.s), args.runs)
-    t_plan, _ = median_s(lambda: _plan(dyn, co, limits, 0.0), args.runs)
+    t_plan, _ = median_s(lambda: plan_pctom(dyn, co, limits), args.runs)
     print(
         f"PCTOM, {N} intervals: T = {T_ours:.6f} s, solve_pctom {t_ours:.3f} s "
         f"(max torque ratio {traj.check_result.max_torque_ratio:.6f}); of which coefficient "

@@ -122,7 +122,7 @@ def problems(quick: bool = False) -> list[Problem]:
 
 def _solve(method: str, dyn: PathDynamics, limits: Limits, quick: bool):
     options = {
-        "pctom": {"n_grid": 300 if quick else 1000},
+        "pctom": {"intervals": 300 if quick else 1000},
         "ipopt": {"intervals": 60 if quick else 200},
     }.get(method, {})
     return solvers.solve(method, dyn, limits, **options)

@@ -110,7 +110,7 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
     """The CLI's options for one solver; every solver returns a certified Trajectory or
     raises PlanningError (:func:`spctom_casadi.solvers.solve`)."""
     options = {
-        "pctom": {"n_grid": args.grid or 1000},
+        "pctom": {"intervals": args.grid or 1000, "progress": _progress},
         "ipopt": {
             "intervals": args.intervals,
             "refine_tol": args.refine,
@@ -142,7 +142,7 @@ def cmd_solve(args) -> int:
         print(f"no plan: {err}", file=sys.stderr)
         _write_failure(args, dyn, limits, err)
         return EXIT_NO_PLAN
-    traj.info.setdefault("wall_seconds", time.perf_counter() - t0)
+    traj.info.wall_seconds = time.perf_counter() - t0
     print(summary_line(traj))
     _export(traj, args)
     return 0

@@ -18,34 +18,51 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, is_dataclass
+from typing import Any
 
 import numpy as np
 
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.dynamics import PathDynamics
-from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.problem.limits import KINDS, Limits, limit_ratio
+
+DENSE_PER_INTERVAL = 8  # interior points per interval of the dense check (ends included too)
+TOLERANCE = 1e-3  # the certificate's relative tolerance: ratios <= 1.001, joins to 0.1 %
+SDD_JUMPS = ("none", "ends", "nodes")
 
 
 @dataclass
 class Check:
-    """Dense-resampling certificate: worst ratios (1.0 = on the limit) and where."""
+    """Dense-resampling certificate: the worst ratio of every limited quantity (1.0 = on the
+    limit), the time where it occurs, and the defects of the motion itself (empty: the pieces
+    form a rest-to-rest motion, see :meth:`Trajectory.motion_defects`)."""
 
-    max_torque_ratio: float
-    max_jerk_ratio: float | None
-    t_worst_torque: float
-    t_worst_jerk: float | None
+    ratios: dict[str, float]
+    t_worst: dict[str, float]
     samples: int
     tolerance: float
-    ratios: dict = field(default_factory=dict)  # worst ratio of every limited quantity
+    defects: list[str] = field(default_factory=list)
+
+    @property
+    def max_torque_ratio(self) -> float:
+        return self.ratios["torque"]
+
+    @property
+    def max_jerk_ratio(self) -> float | None:
+        return self.ratios.get("torque_rate")
 
     @property
     def worst(self) -> float:
-        return max(self.ratios.values(), default=self.max_torque_ratio)
+        return max(self.ratios.values())
+
+    @property
+    def within_limits(self) -> bool:
+        return self.worst <= 1 + self.tolerance
 
     @property
     def ok(self) -> bool:
-        return self.worst <= 1 + self.tolerance
+        return self.within_limits and not self.defects
 
 
 @dataclass
@@ -68,7 +85,14 @@ class Samples:
 @dataclass
 class Trajectory:
     """A rest-to-rest motion along ``dynamics.path``: nodes t, s, sd (N+1) and, per interval,
-    the starting pseudo-acceleration sdd and the constant pseudo-jerk sddd (N each)."""
+    the starting pseudo-acceleration sdd and the constant pseudo-jerk sddd (N each).
+
+    ``sdd_jumps``: where the method lets sdd jump (the certificate then does not ask sdd to
+    join): "none" (ipopt, quintic: sdd continuous, 0 at both ends), "ends" (the FTM: from and
+    into rest and at the last interior node, the end models of the phase spline), "nodes"
+    (the PCTOM: bang-bang, sdd constant per interval). ``info``: the solver's diagnostics
+    (a dataclass per solver; a dict when loaded from a file).
+    """
 
     dynamics: PathDynamics
     limits: Limits
@@ -79,8 +103,9 @@ class Trajectory:
     sddd: np.ndarray
     method: str
     status: Status = Status.SUCCESS
-    info: dict = field(default_factory=dict)
+    info: Any = field(default_factory=dict)
     check_result: Check | None = None
+    sdd_jumps: str = "none"
 
     def __post_init__(self) -> None:
         self.t, self.s, self.sd = (np.asarray(x, float).ravel() for x in (self.t, self.s, self.sd))
@@ -93,6 +118,8 @@ class Trajectory:
             raise ValueError("sdd and sddd need one entry per interval (N)")
         if np.any(np.diff(self.t) <= 0):
             raise ValueError("the time grid must increase strictly")
+        if self.sdd_jumps not in SDD_JUMPS:
+            raise ValueError(f"sdd_jumps must be one of {SDD_JUMPS}, got {self.sdd_jumps!r}")
 
     @property
     def motion_time(self) -> float:
@@ -143,7 +170,7 @@ class Trajectory:
         t = np.r_[self.t[0] + np.arange(n + 1) / rate_hz, self.t[-1]]
         return self.sample(np.unique(t))
 
-    def dense(self, per_interval: int = 8) -> Samples:
+    def dense(self, per_interval: int = DENSE_PER_INTERVAL) -> Samples:
         """Both ends and ``per_interval`` - 1 interior points of every interval."""
         N = self.t.size - 1
         frac = np.linspace(0.0, 1.0, per_interval + 1)
@@ -151,38 +178,107 @@ class Trajectory:
         tau = np.tile(frac, N) * np.diff(self.t)[i]
         return self._samples(self.t[i] + tau, *self._on_interval(i, tau))
 
-    def check(self, per_interval: int = 8, tolerance: float = 1e-3) -> Check:
+    def check(self, per_interval: int = DENSE_PER_INTERVAL, tolerance: float = TOLERANCE) -> Check:
         """Worst ratio of every limited quantity over the dense resampling (1 = on the
-        limit); stored on the result."""
-        d, lim = self.dense(per_interval), self.limits
-        worst: dict[str, tuple[float, float]] = {}
-        for name, values, lo, hi in _limited(d, lim):
-            r = limit_ratio(values, lo, hi)
+        limit), where it occurs, and the motion's defects; stored on the result."""
+        d = self.dense(per_interval)
+        ratios, t_worst = {}, {}
+        for kind, values in limited_values(d, self.limits):
+            r = limit_ratio(values, *kind.bounds(self.limits))
             k = int(np.argmax(r))
-            worst[name] = (float(r[k]), float(d.t[k]))
-        jerk = worst.get("torque_rate", (None, None))
-        self.check_result = Check(
-            worst["torque"][0],
-            jerk[0],
-            worst["torque"][1],
-            jerk[1],
-            d.t.size,
-            tolerance,
-            {k: v[0] for k, v in worst.items()},
-        )
+            ratios[kind.name], t_worst[kind.name] = float(r[k]), float(d.t[k])
+        defects = self.motion_defects(tolerance)
+        self.check_result = Check(ratios, t_worst, d.t.size, tolerance, defects)
         return self.check_result
 
-    def certified(self, **kwargs) -> Trajectory:
-        """Check densely; raise PlanningError (status limits_violated) if a limit is broken."""
-        c = self.check(**kwargs)
-        if not np.all(self.sd >= -1e-9):
-            raise PlanningError(Status.ERROR, "negative pseudo-velocity", self.info, self)
-        if not c.ok:
+    def node_ends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(s, sd, sdd) of each interval's cubic at its own end (unclipped), shape (N,)."""
+        h, j, a = np.diff(self.t), self.sddd, self.sdd
+        s = self.s[:-1] + self.sd[:-1] * h + a * h**2 / 2 + j * h**3 / 6
+        return s, self.sd[:-1] + a * h + j * h**2 / 2, a + j * h
+
+    def motion_defects(self, tolerance: float = TOLERANCE) -> list[str]:
+        """What keeps the pieces from being a rest-to-rest motion along s in [0, 1].
+
+        Checked, each to ``tolerance`` times the quantity's largest magnitude at the nodes
+        (1 for s; the limits' own relative tolerance, so that a join error is judged on the
+        scale the limits are; the mean-jerk quintic, 50 intervals, joins to 1.3e-4):
+
+        - the time grid increases strictly;
+        - the pieces join: every interval's cubic, evaluated at its end, gives the next
+          node's s and sd, and its sdd unless sdd may jump there (:attr:`sdd_jumps`);
+        - the ends: s = 0, sd = 0 at the first node; s = 1, sd = 0 at the end of the last
+          cubic; sdd = 0 at both unless the method jumps there;
+        - sd >= 0 everywhere (hence s monotone): at the nodes and at each cubic's minimum of
+          sd inside its interval.
+        """
+        out = []
+        if np.any(np.diff(self.t) <= 0):
+            return ["the time grid does not increase strictly"]
+        s1, sd1, sdd1 = self.node_ends()
+        scale = {
+            "s": 1.0,
+            "sd": max(float(np.max(np.abs(self.sd))), 1e-300),
+            "sdd": max(float(np.max(np.abs(np.r_[self.sdd, sdd1]))), 1e-300),
+        }
+        free = _sdd_free_nodes(self.sdd_jumps, self.t.size)
+        joins = {"s": s1 - self.s[1:], "sd": sd1 - self.sd[1:]}
+        joins["sdd"] = np.r_[np.where(free[1:-1], 0.0, sdd1[:-1] - self.sdd[1:]), 0.0]
+        for name, gap in joins.items():
+            bad = np.flatnonzero(np.abs(gap) > tolerance * scale[name])
+            if bad.size:
+                i = int(bad[0]) + 1
+                out.append(
+                    f"the pieces do not join at node {i} (t = {self.t[i]:.6g} s): {name} "
+                    f"jumps by {gap[i - 1]:.3g}"
+                )
+        ends = {
+            "s at the start": self.s[0] - 0.0,
+            "sd at the start": self.sd[0] / scale["sd"],
+            "s at the end": self.s[-1] - 1.0,
+            "sd at the end": self.sd[-1] / scale["sd"],
+        }
+        if not free[0]:
+            ends["sdd at the start"] = self.sdd[0] / scale["sdd"]
+        if not free[-1]:
+            ends["sdd at the end"] = sdd1[-1] / scale["sdd"]
+        out += [
+            f"{k} is not at rest ({v:.3g} of scale)" for k, v in ends.items() if abs(v) > tolerance
+        ]
+        sd_min = float(np.min(self._sd_minima()))
+        if sd_min < -tolerance * scale["sd"]:
+            out.append(f"sd < 0 (down to {sd_min:.3g}): s runs backwards")
+        return out
+
+    def _sd_minima(self) -> np.ndarray:
+        """Per interval, the smallest sd of its cubic (a quadratic in tau) on [0, h]."""
+        h, a, j = np.diff(self.t), self.sdd, self.sddd
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = np.where(j > 0, -a / j, 0.0)  # the vertex of a convex sd(tau)
+        inside = (tau > 0) & (tau < h)
+        vertex = np.where(inside, self.sd[:-1] + a * tau + j * tau**2 / 2, np.inf)
+        return np.minimum(np.minimum(self.sd[:-1], self.node_ends()[1]), vertex)
+
+    def certified(self, tolerance: float = TOLERANCE) -> Trajectory:
+        """Check densely; raise PlanningError (status error) if the pieces are not a
+        rest-to-rest motion, (status limits_violated) if a limit is broken."""
+        c = self.check(tolerance=tolerance)
+        if c.defects:
+            self.status = Status.ERROR
+            raise PlanningError(
+                Status.ERROR,
+                f"{self.method}: not a motion: " + "; ".join(c.defects),
+                self.info,
+                self,
+            )
+        if not c.within_limits:
             self.status = Status.LIMITS_VIOLATED
             raise PlanningError(
                 Status.LIMITS_VIOLATED,
                 f"{self.method}: dense check failed: worst ratios "
-                + ", ".join(f"{k} {v:.5f}" for k, v in c.ratios.items()),
+                + ", ".join(
+                    f"{k} {v:.5f} at t = {c.t_worst[k]:.4g} s" for k, v in c.ratios.items()
+                ),
                 self.info,
                 self,
             )
@@ -203,8 +299,11 @@ class Trajectory:
             "max_torque_ratio": c.max_torque_ratio,
             "max_jerk_ratio": c.max_jerk_ratio,
             "ratios": c.ratios,
+            "t_worst": c.t_worst,
+            "motion_defects": c.defects,
             "check_samples": c.samples,
             "intervals": int(self.t.size - 1),
+            "sdd_jumps": self.sdd_jumps,
             **_jsonable(self.info),
         }
 
@@ -233,7 +332,9 @@ class Trajectory:
             sddd=self.sddd,
             method=self.method,
             status=str(self.status),
+            sdd_jumps=self.sdd_jumps,
             info=json.dumps(_jsonable(self.info), default=str),
+            info_type=_type_name(self.info),
         )
 
     @classmethod
@@ -250,7 +351,8 @@ class Trajectory:
             z["sddd"],
             str(z["method"]),
             Status(str(z["status"])),
-            json.loads(str(z["info"])),
+            _typed_info(json.loads(str(z["info"])), str(z.get("info_type", ""))),
+            sdd_jumps=str(z["sdd_jumps"]) if "sdd_jumps" in z else "none",
         )
 
     def to_json(self, path) -> None:
@@ -258,21 +360,46 @@ class Trajectory:
             json.dump(self.report(), fh, indent=2)
 
 
-def _limited(d: Samples, lim: Limits):
-    """(name, values, lo, hi) of every quantity the limits bound."""
-    yield "torque", d.torque, lim.torque_min, lim.torque_max
-    if lim.has_jerk:
-        yield "torque_rate", d.torque_rate, lim.jerk_min, lim.jerk_max
-    for name, values, bound in (
-        ("joint_velocity", d.qd, lim.velocity_max),
-        ("joint_acceleration", d.qdd, lim.acceleration_max),
-        ("joint_jerk", d.qddd, lim.joint_jerk_max),
-    ):
-        if bound is not None:
-            yield name, values, -bound, bound
+def limited_values(d: Samples, limits: Limits):
+    """(kind, sampled values) of every kind of limit the limits bound (limits.KINDS)."""
+    for kind in KINDS:
+        if kind.present(limits):
+            yield kind, getattr(d, kind.sampled)
+
+
+def _sdd_free_nodes(sdd_jumps: str, nodes: int) -> np.ndarray:
+    """Per node, True where sdd may jump (see :class:`Trajectory`)."""
+    free = np.full(nodes, sdd_jumps == "nodes")
+    if sdd_jumps == "ends":
+        free[[0, -2, -1]] = True
+    return free
+
+
+def _type_name(info) -> str:
+    t = type(info)
+    return f"{t.__module__}:{t.__qualname__}" if is_dataclass(info) else ""
+
+
+def _typed_info(data: dict, type_name: str):
+    """A saved solver diagnostics dict back as its dataclass (a solver's own, by name; any
+    other name, or a field it does not know, leaves the plain dict)."""
+    module, _, name = type_name.partition(":")
+    if not module.startswith("spctom_casadi.solvers."):
+        return data
+    import importlib
+
+    cls = getattr(importlib.import_module(module), name, None)
+    if cls is None or not is_dataclass(cls):
+        return data
+    try:
+        return cls(**data)
+    except TypeError:
+        return data
 
 
 def _jsonable(obj):
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return _jsonable(asdict(obj))
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):

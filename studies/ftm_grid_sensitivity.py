@@ -109,8 +109,8 @@ def refined_rows(ctx: StudyContext, grids, best: dict) -> list[list]:
                     dyn,
                     lim,
                     knots=list(TABLE_4_3),
-                    grid=n,
-                    reference_grid=250,
+                    intervals=n,
+                    reference_intervals=250,
                     starts=[x0],
                     restarts=0,
                     end_model=model,
@@ -123,9 +123,9 @@ def refined_rows(ctx: StudyContext, grids, best: dict) -> list[list]:
                     model,
                     n,
                     tr.motion_time,
-                    tr.info["x"][0],
-                    tr.info["x"][-1],
-                    tr.info["evaluations"],
+                    tr.info.x[0],
+                    tr.info.x[-1],
+                    tr.info.evaluations,
                     time.perf_counter() - t0,
                 ]
             )
@@ -156,7 +156,7 @@ def table_runs(ctx: StudyContext, quick: bool) -> list[dict]:
     for path, p, knots, label, extra in variants(quick):
         grid = THESIS_GRID[ROBOT_OF[path]]
         for name in SETS[:1] if quick else SETS:
-            kw = {"knots": list(knots), "grid": grid, "end_model": label.split(",")[0]} | extra
+            kw = {"knots": list(knots), "intervals": grid, "end_model": label.split(",")[0]} | extra
             runs.append(
                 {
                     "path": path,
@@ -182,8 +182,8 @@ def table_rows(runs: list[dict]) -> list[list]:
             rows.append(head + [res.status.value, r["thesis"], None, r["ipopt"], None, None, None])
             continue
         t, info = res.motion_time, res.info
-        starts = " / ".join(f"{v:.3f}" for v in info["start_times"])
-        restarts = " / ".join(f"{v:.3f}" for v in info["restart_times"])
+        starts = " / ".join(f"{v:.3f}" for v in info.start_times)
+        restarts = " / ".join(f"{v:.3f}" for v in info.restart_times)
         ratio = t / r["ipopt"] if r["ipopt"] else None
         rows.append(
             head + [t, r["thesis"], t / r["thesis"] - 1, r["ipopt"], ratio, starts, restarts]
@@ -228,7 +228,7 @@ def run(ctx: StudyContext) -> str:
     )
     exact = integral_time(fixed_problem("jerk", 100), X_FIXED)
     best = {
-        r["model"]: np.array(r["result"].info["x"])
+        r["model"]: np.array(r["result"].info.x)
         for r in runs
         if r["path"] == "parabolic" and r["set"] == "medium" and isinstance(r["result"], Trajectory)
     }

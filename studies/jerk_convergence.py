@@ -93,7 +93,7 @@ def solve_path(ctx: StudyContext, path: str) -> PathRun:
     scales, N = (QUICK_SCALES, 100) if ctx.quick else (SCALES, 400)
     grids = QUICK_PCTOM_GRIDS if ctx.quick else PCTOM_GRIDS
     ctx.progress(f"jerk_convergence: {path}")
-    pctom = {n: ctx.solve("pctom", path, "high", n_grid=n) for n in grids}
+    pctom = {n: ctx.solve("pctom", path, "high", intervals=n) for n in grids}
     for r in pctom.values():
         if isinstance(r, PlanningError):
             raise r  # no reference, no study: the PCTOM solves every thesis case

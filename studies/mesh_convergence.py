@@ -31,9 +31,9 @@ def _rows(ctx: StudyContext, path: str, limits: str, grids) -> list[list]:
                 N,
                 T,
                 change,
-                info.get("ipopt_iterations"),
-                info.get("build_seconds"),
-                info.get("solve_seconds"),
+                info.ipopt_iterations,
+                info.build_seconds,
+                info.solve_seconds,
                 (r.check_result or r.check()).worst,
             ]
         )

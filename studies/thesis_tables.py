@@ -31,7 +31,7 @@ def _time(result) -> float | None:
 
 def _ftm(ctx: StudyContext, path: str, knots, limits: str):
     """The FTM study's default ('jerk' end model) run of this case: one solve, cached."""
-    kw = {"knots": list(knots), "grid": THESIS_GRID[ROBOT_OF[path]], "end_model": "jerk"}
+    kw = {"knots": list(knots), "intervals": THESIS_GRID[ROBOT_OF[path]], "end_model": "jerk"}
     return ctx.solve("ftm", path, limits, **kw)
 
 
@@ -70,7 +70,7 @@ def _worst(traj) -> float | None:
 def _pctom_rows(ctx: StudyContext, paths) -> tuple[list, dict]:
     rows, plans = [], {}
     for path in paths:
-        traj = ctx.solve("pctom", path, None, n_grid=1000)
+        traj = ctx.solve("pctom", path, None, intervals=1000)
         plans[path] = traj
         rows.append(
             [
@@ -78,15 +78,15 @@ def _pctom_rows(ctx: StudyContext, paths) -> tuple[list, dict]:
                 THESIS_PCTOM[path],
                 traj.motion_time,
                 traj.motion_time / THESIS_PCTOM[path],
-                len(traj.info.get("switching_points", [])),
+                len(traj.info.switching_points),
             ]
         )
     return rows, plans
 
 
 def _switching_rows(ctx: StudyContext) -> list:
-    traj = ctx.solve("pctom", "parabolic", None, n_grid=250)  # the thesis's grid
-    ours = traj.info["switching_points"]
+    traj = ctx.solve("pctom", "parabolic", None, intervals=250)  # the thesis's grid
+    ours = traj.info.switching_points
     return [
         [f"{ts:.3f}", f"{tsd:.3f}", f"{s:.3f}", f"{sd:.4f}", f"{s - ts:+.3f}", f"{sd - tsd:+.4f}"]
         for (ts, tsd), (s, sd) in zip(TABLE_43, ours, strict=False)

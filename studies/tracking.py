@@ -25,11 +25,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from spctom_casadi.studies.common import StudyContext, main_for
+from spctom_casadi.studies.common import StudyContext, main_for, problem, problem_limits
 
 from spctom_casadi.analysis import plots
 from spctom_casadi.analysis.simulate import TrackingResult, simulate_tracking
-from spctom_casadi.errors import PlanningError
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.solvers.quintic import solve_quintic
 from spctom_casadi.trajectory import Trajectory
 
 TITLE = "Tracking: PID-controlled SCORBOT with friction"
@@ -74,11 +75,19 @@ THESIS = {
 def plan(ctx: StudyContext, case: Case) -> Trajectory | PlanningError:
     """The case's plan, through the study cache (shared with jerk_convergence)."""
     if case.method == "pctom":
-        return ctx.solve("pctom", PATH, case.limits, n_grid=1000 if ctx.quick else 4000)
+        return ctx.solve("pctom", PATH, case.limits, intervals=1000 if ctx.quick else 4000)
     if case.method == "quintic":  # the thesis's 2.0 s, checked against the low set
-        return ctx.solve(
-            "quintic", PATH, case.limits, duration=QUINTIC_SECONDS, allow_violation=True
+        # not through solvers.solve (certified plans only): the quintic is simulated whatever
+        # it does; a quintic that breaks its limits comes back with status limits_violated
+        traj = solve_quintic(
+            problem(PATH),
+            problem_limits(PATH, case.limits),
+            duration=QUINTIC_SECONDS,
+            allow_violation=True,
         )
+        if traj.status != Status.SUCCESS:
+            ctx.progress(f"tracking: the {QUINTIC_SECONDS} s quintic is {traj.status}")
+        return traj
     return ctx.solve("ipopt", PATH, case.limits, intervals=100 if ctx.quick else 400)
 
 
@@ -124,11 +133,11 @@ def table_rows(runs: dict[str, tuple[Trajectory, TrackingResult]]) -> list[list]
     (a controller's view: the PCTOM's torque jumps show, 20 N m per sample at most)."""
     jerk = {c.label: c.jerk for c in CASES}
     rows = []
-    for label, (_, res) in runs.items():
+    for label, (traj, res) in runs.items():
         m = res.measures()
         rows.append(
             [
-                label,
+                label if traj.status == Status.SUCCESS else f"{label} ({traj.status})",
                 jerk[label],
                 m["motion_time"],
                 m["arrival_time"],

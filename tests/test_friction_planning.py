@@ -43,8 +43,8 @@ def test_pctom_refuses_viscous_friction_but_takes_coulomb(robot):
     with pytest.raises(ValueError, match="viscous"):
         solve_pctom(sc.PathDynamics(robot, path, plan_friction=True), limits)
     coulomb = dataclasses.replace(robot, friction=Friction(np.full(3, 2.0), np.zeros(3)))
-    plain = solve_pctom(sc.PathDynamics(robot, path), limits, n_grid=400)
-    traj = solve_pctom(sc.PathDynamics(coulomb, path, plan_friction=True), limits, n_grid=400)
+    plain = solve_pctom(sc.PathDynamics(robot, path), limits, intervals=400)
+    traj = solve_pctom(sc.PathDynamics(coulomb, path, plan_friction=True), limits, intervals=400)
     assert traj.check().ok and traj.motion_time > plain.motion_time
 
 

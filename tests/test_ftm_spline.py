@@ -26,7 +26,7 @@ def line_medium(pd_line):
         pd_line,
         load_limits("scorbot", "medium"),
         knots=LINE_KNOTS,
-        grid=100,
+        intervals=100,
         starts=[0.5, 0.9],
         restarts=1,
         tol=1e-3,
@@ -52,12 +52,10 @@ def test_result_is_certified_and_reports_its_runs(line_medium):
     c = traj.check_result
     assert traj.method == "ftm" and c.max_torque_ratio <= 1.001 and c.max_jerk_ratio <= 1.001
     info = traj.info
-    assert len(info["start_times"]) == 2 and len(info["restart_times"]) == 1
-    assert min(info["start_times"] + info["restart_times"]) == pytest.approx(
-        traj.motion_time, abs=1e-6
-    )
-    assert [s for s, _ in info["knots"]] == LINE_KNOTS and info["grid"] == 100
-    assert info["evaluations"] > 0 and info["solve_seconds"] > 0
+    assert len(info.start_times) == 2 and len(info.restart_times) == 1
+    assert min(info.start_times + info.restart_times) == pytest.approx(traj.motion_time, abs=1e-6)
+    assert [s for s, _ in info.knots] == LINE_KNOTS and info.intervals == 100
+    assert info.evaluations > 0 and info.solve_seconds > 0
     assert len(lines) == 3 and lines[0].startswith("ftm start 1/2")  # one line per run
 
 
@@ -65,13 +63,13 @@ def test_trajectory_is_the_spline(line_medium):
     traj = line_medium[0]
     info = traj.info
     # the knots (s, sd) lie on the trajectory's nodes (they are grid points of 0.01)
-    for s, sd in info["knots"]:
+    for s, sd in info.knots:
         assert np.interp(s, traj.s, traj.sd) == pytest.approx(sd, rel=1e-9)
     # x is the knots divided by the PCTOM's sd there (3.6)
     ref = normalizers(
         solve_pctom(traj.dynamics, traj.limits.torque_only(), 100), np.array(LINE_KNOTS), 0.01
     )
-    assert np.allclose(np.array(info["x"])[1:-1] * ref[1:-1], [v for _, v in info["knots"]])
+    assert np.allclose(np.array(info.x)[1:-1] * ref[1:-1], [v for _, v in info.knots])
     assert traj.sd[0] == 0 and traj.sd[-1] == 0 and np.all(traj.sd[1:-1] > 0)
 
 
@@ -83,7 +81,7 @@ def test_limits_without_jerk_are_rejected(pd_line):
 def test_torque_limits_below_gravity_are_infeasible(pd_line):
     weak = Limits.symmetric([0.5, 0.5, 0.5], [100, 100, 100])  # gravity needs more than 0.5
     with pytest.raises(PlanningError) as err:
-        solve_ftm(pd_line, weak, knots=LINE_KNOTS, grid=100)
+        solve_ftm(pd_line, weak, knots=LINE_KNOTS, intervals=100)
     assert err.value.status == Status.INFEASIBLE
 
 
@@ -91,14 +89,14 @@ def test_no_feasible_spline_is_infeasible(pd_line):
     # jerk limits of 1e-9 N m/s: even x = 2^-20 moves too fast for them (dG/ds sd ~ 1e-5)
     tiny = load_limits("scorbot", "medium").scale_jerk(1e-11)
     with pytest.raises(PlanningError, match="no feasible spline") as err:
-        solve_ftm(pd_line, tiny, knots=LINE_KNOTS, grid=100)
+        solve_ftm(pd_line, tiny, knots=LINE_KNOTS, intervals=100)
     assert err.value.status == Status.INFEASIBLE
 
 
 def test_pctom_without_switching_points_is_an_error(pd_line):
     pctom = solve_pctom(pd_line, load_limits("scorbot", "medium").torque_only(), 100)
     assert len(choose_knots(pctom, "pctom+midpoints")) == 3  # one switch plus two midpoints
-    bare = replace(pctom, info={**pctom.info, "switching_points": []})
+    bare = replace(pctom, info=replace(pctom.info, switching_points=[]))
     with pytest.raises(PlanningError, match="switching point") as err:
         choose_knots(bare, None)
     assert err.value.status == Status.ERROR
@@ -122,15 +120,15 @@ def test_between_node_excess_is_backed_off(pd_line, monkeypatch):
         pd_line,
         load_limits("scorbot", "medium"),
         knots=LINE_KNOTS,
-        grid=100,
+        intervals=100,
         starts=[0.5],
         restarts=0,
         tol=1e-3,
         progress=lines.append,
     )
-    assert traj.info["backoffs"] == 1 and any("backed off" in s for s in lines)
+    assert traj.info.backoffs == 1 and any("backed off" in s for s in lines)
     # f(x) depends on where the mode's secant starts, within its tolerance: ~1e-7 s
-    assert traj.info["backoff_runs"][0]["time"] == pytest.approx(traj.motion_time, abs=1e-6)
+    assert traj.info.backoff_runs[0]["time"] == pytest.approx(traj.motion_time, abs=1e-6)
     # the excess was ~1 / 0.99 - 1 = 1.0 %, so is the back-off (the FTM may stop short of it)
-    assert 0.005 < traj.info["margin"] < 0.0125
+    assert 0.005 < traj.info.margin < 0.0125
     assert traj.check_result.max_torque_ratio <= 1.001 and traj.check_result.max_jerk_ratio <= 1.001

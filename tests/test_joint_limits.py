@@ -28,10 +28,10 @@ def test_velocity_rows_cap_the_vlc_at_v_over_dq(parabolic):
 
 def test_pctom_with_joint_velocity_and_acceleration_limits(parabolic):
     torque = sc.load_limits("elbow")
-    free = solve_pctom(parabolic, torque, n_grid=500)
+    free = solve_pctom(parabolic, torque, intervals=500)
     peak_qd = np.abs(free.dense().qd).max(axis=0)
     limited = torque.with_joint_limits(velocity=0.6 * peak_qd, acceleration=[20, 20, 20])
-    traj = solve_pctom(parabolic, limited, n_grid=500)
+    traj = solve_pctom(parabolic, limited, intervals=500)
     c = traj.check(per_interval=16)
     # within 0.1% on the dense resampling, and the velocity bound is active (ratio ~ 1)
     assert c.ratios["joint_velocity"] <= 1.001 and c.ratios["joint_acceleration"] <= 1.001

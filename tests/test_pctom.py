@@ -44,7 +44,7 @@ def test_result_is_certified_and_complete(traj, path):
     tr = traj[path]
     assert tr.method == "pctom" and tr.check_result.max_torque_ratio <= 1.001
     assert np.all(tr.sddd == 0) and tr.sd[0] == 0 and tr.sd[-1] == 0
-    assert {"switching_points", "n_grid", "solve_seconds", "vlc"} <= set(tr.info)
+    assert tr.info.switching_points and tr.info.intervals == 1000 and tr.info.vlc.size == 1001
 
 
 @pytest.mark.parametrize("path", list(CASES))
@@ -56,7 +56,7 @@ def test_stays_under_the_vlc(traj, path):
 
 
 def test_switching_points_match_table_4_3(parabolic_250):
-    got = parabolic_250.info["switching_points"]
+    got = parabolic_250.info.switching_points
     assert len(got) == len(TABLE_4_3)
     co = parabolic_250.dynamics.evaluate([p[0] for p in TABLE_4_3 + got])
     vlc = curves.sd_max_T(co, parabolic_250.limits)
@@ -89,7 +89,7 @@ def test_end_slopes_reproduce_the_thesis(traj):
 def test_first_step_of_the_thesis_grid_is_the_end_slope(parabolic_250):
     # the planned first and last steps on the ds = 0.004 grid are on the torque bound at rest
     np.testing.assert_allclose(
-        parabolic_250.info["end_slopes_at_grid"], end_slopes(parabolic_250, 0.004), rtol=1e-9
+        parabolic_250.info.end_slopes_at_grid, end_slopes(parabolic_250, 0.004), rtol=1e-9
     )
 
 
@@ -138,7 +138,7 @@ def test_a_torque_is_saturated_almost_everywhere(traj, path):
         T = co.A[j] * tr.sdd[:, None] + co.B[j] * tr.sd[j, None] ** 2 + co.Cg[j]
         ends.append(limit_ratio(T, L.torque_min, L.torque_max))
     free = np.sum(np.maximum(*ends) < 1 - 1e-6)
-    assert free <= len(tr.info["switching_points"])
+    assert free <= len(tr.info.switching_points)
 
 
 def test_time_converges_first_order(dyn):
@@ -158,7 +158,7 @@ def test_time_converges_first_order(dyn):
 
 def test_coarse_grid_backs_off_the_limits(dyn):
     tr = solve_pctom(dyn["parabolic"], load_limits("elbow"), 50)
-    assert tr.info["margin"] > 0 and tr.check_result.max_torque_ratio <= 1.001
+    assert tr.info.margin > 0 and tr.check_result.max_torque_ratio <= 1.001
 
 
 @pytest.mark.parametrize(("torque", "where"), [([140, 50, 50], "start"), ([140, 70, 50], "inside")])

@@ -46,7 +46,7 @@ def quintic(pd_parabolic, medium):
 
 @pytest.fixture(scope="module")
 def pctom(pd_parabolic, medium):
-    return solve_pctom(pd_parabolic, medium, n_grid=250)  # the thesis's elbow grid, ds = 0.004
+    return solve_pctom(pd_parabolic, medium, intervals=250)  # the thesis's elbow grid, ds = 0.004
 
 
 def lines(ax, gid):
@@ -100,9 +100,7 @@ def test_phase_plane_draws_vlc_smvlc_trajectories_and_switching_points(pctom, qu
     assert np.max(q_line.get_ydata()) == pytest.approx(15 / (8 * QUINTIC_T), rel=1e-4)
     (sw,) = lines(ax, "switching")
     assert len(sw.get_xdata()) == 5  # Table 4.3: five switching points on the parabolic path
-    np.testing.assert_allclose(
-        np.c_[sw.get_xdata(), sw.get_ydata()], pctom.info["switching_points"]
-    )
+    np.testing.assert_allclose(np.c_[sw.get_xdata(), sw.get_ydata()], pctom.info.switching_points)
     assert ax.get_ylim()[1] > np.max(pctom.sd)  # the whole PCTOM is in view
     assert "elbow" in ax.get_title() and "parabolic" in ax.get_title()
 

@@ -46,7 +46,7 @@ def test_thesis_time_beaten_and_certified(request, path, robot, limits, thesis, 
     # the requirement: within 0.1% of every limit on the dense resampling
     check = traj.check(per_interval=20)
     assert check.max_torque_ratio <= 1.001 and check.max_jerk_ratio <= 1.001
-    assert traj.info["ipopt_status"] == "Solve_Succeeded"
+    assert traj.info.ipopt_status == "Solve_Succeeded"
 
 
 def test_resolve_with_new_limits_reuses_the_solver(parabolic):
@@ -101,7 +101,11 @@ def test_nlp_jacobian_matches_finite_differences(line):
     w = tr.initial_point(quintic_trajectory(line, sc.load_limits("scorbot", "medium"), 2.0))
     w = w + 1e-3 * np.random.default_rng(0).standard_normal(w.size)
     g = tr.constraints
-    J = np.asarray(ca.Function("J", [tr.w, tr.p], [ca.jacobian(tr.g, tr.w)])(w, p))
+    J = np.asarray(
+        ca.Function("J", [tr.symbols.w, tr.symbols.p], [ca.jacobian(tr.symbols.g, tr.symbols.w)])(
+            w, p
+        )
+    )
     h = 1e-6
     fd = np.column_stack(
         [
@@ -133,7 +137,7 @@ def test_torque_only_limits_are_rejected(parabolic):
 def test_mesh_refinement_reports_each_grid(line):
     # measured T(N): 50: 0.60733, 100: 0.60468, 200: 0.60405 (changes 4e-3, 1e-3)
     traj = solve_ipopt(line, sc.load_limits("scorbot", "high"), intervals=25, refine_tol=5e-3)
-    mesh = traj.info["mesh"]
+    mesh = traj.info.mesh
     assert len(mesh) >= 2
     assert [n for n, _ in mesh] == [25 * 2**k for k in range(len(mesh))]
     assert abs(mesh[-1][1] - mesh[-2][1]) <= 5e-3 * mesh[-1][1]
@@ -147,11 +151,11 @@ def test_tends_to_the_pctom_and_never_beats_it(parabolic):
     # The PCTOM time converges first order in ds, from above (benchmarks/bench_pctom.py):
     # Richardson-extrapolate 2000 and 4000 intervals for the lower bound.
     t2, t4 = (
-        solve_pctom(parabolic, high.torque_only(), n_grid=n).motion_time for n in (2000, 4000)
+        solve_pctom(parabolic, high.torque_only(), intervals=n).motion_time for n in (2000, 4000)
     )
     t_pctom = 2 * t4 - t2
     tr = Transcription(parabolic, 400)
-    guess = solve_pctom(parabolic, high.torque_only(), n_grid=400)
+    guess = solve_pctom(parabolic, high.torque_only(), intervals=400)
     times = [tr.solve(high.scale_jerk(k), guess).motion_time for k in (1, 1000)]
     # never below the lower bound beyond the extrapolation's error (~1e-4 relative)
     assert min(times) >= t_pctom * (1 - 1e-3)
@@ -166,10 +170,12 @@ def test_nlp_hessian_matches_finite_differences(line):
     p = tr.parameters(limits, 0.0)
     w = tr.initial_point(quintic_trajectory(line, limits, 2.0))
     w = w + 1e-3 * np.random.default_rng(1).standard_normal(w.size)
-    lam = np.random.default_rng(2).standard_normal(tr.g.numel())
-    L = ca.dot(ca.DM(lam), tr.g)  # the objective sum(h) is linear: no Hessian of its own
-    grad = ca.Function("dL", [tr.w, tr.p], [ca.gradient(L, tr.w)])
-    H = np.asarray(ca.Function("H", [tr.w, tr.p], [ca.hessian(L, tr.w)[0]])(w, p))
+    lam = np.random.default_rng(2).standard_normal(tr.symbols.g.numel())
+    L = ca.dot(ca.DM(lam), tr.symbols.g)  # the objective sum(h) is linear: no Hessian of its own
+    grad = ca.Function("dL", [tr.symbols.w, tr.symbols.p], [ca.gradient(L, tr.symbols.w)])
+    H = np.asarray(
+        ca.Function("H", [tr.symbols.w, tr.symbols.p], [ca.hessian(L, tr.symbols.w)[0]])(w, p)
+    )
     h = 1e-6
     fd = np.column_stack(
         [

@@ -459,7 +459,7 @@ def test_ur5_path_dynamics(ur5_dynamics, ur5):
 
 @pytest.fixture(scope="module")
 def ur5_pctom(ur5_dynamics, ur5):
-    return solve_pctom(ur5_dynamics, ur5.limits.torque_only(), n_grid=1000)  # URDF efforts
+    return solve_pctom(ur5_dynamics, ur5.limits.torque_only(), intervals=1000)  # URDF efforts
 
 
 def test_ur5_pctom_certified(ur5_pctom):
@@ -477,5 +477,5 @@ def test_ur5_ipopt_with_jerk_certified(ur5_dynamics, ur5, ur5_pctom):
     assert max(chk.max_torque_ratio, chk.max_jerk_ratio) >= 0.99  # rides a limit
     assert chk.max_torque_ratio <= 1.001 and chk.max_jerk_ratio <= 1.001
     # extra (jerk) limits cannot beat the torque-only optimum; PCTOM's O(ds) conservatism at
-    # n_grid = 1000 (~0.1 %) is far below the gap jerk limits open (tens of %)
+    # 1000 intervals (~0.1 %) is far below the gap jerk limits open (tens of %)
     assert traj.motion_time > ur5_pctom.motion_time

@@ -187,7 +187,7 @@ def phase_plane(
 
     Draws the VLC (2.47) of every distinct torque-limit set of ``trajs``, the SMVLC (2.57) of
     each set in ``smvlc_limits``, each trajectory's sd(s) from ``traj.dense()``, its PCTOM
-    switching points (``info["switching_points"]``) and its FTM knots (``info["knots"]``, or
+    switching points (``PctomInfo.switching_points``) and its FTM knots (``FtmInfo.knots``, or
     the (s, sd) list given as ``knots``; ``knots=False`` hides them), the curves on ``grid``
     equally spaced s. The sd axis is cut (:func:`_phase_top`) where the VLC shoots up (an
     actuator that barely bounds sd: the circular path's VLC reaches ~34 1/s).
@@ -239,12 +239,12 @@ def _phase_top(fastest: float, drawn: list[np.ndarray]) -> float:
 
 def _phase_points(ax: Axes, tr: Trajectory, color, switching: bool, knots) -> None:
     """Markers for the PCTOM switching points and the FTM knots of one trajectory."""
-    sw = tr.info.get("switching_points") if switching else None
+    sw = getattr(tr.info, "switching_points", None) if switching else None
     if sw:
         p = np.asarray(sw, float)
         label = f"{tr.method} switching points ({len(p)})"
         ax.plot(p[:, 0], p[:, 1], mec=color, gid="switching", label=label, **SWITCH)
-    kn = tr.info.get("knots") if knots is None else (knots if knots is not False else None)
+    kn = getattr(tr.info, "knots", None) if knots is None else (knots or None)
     if kn is not None and len(kn):
         p = np.asarray(kn, float)
         label = f"{tr.method} knots ({len(p)})"

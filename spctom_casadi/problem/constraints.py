@@ -17,8 +17,9 @@ Third-order rows (torque rate (2.31) and joint jerk), per row r::
 - torque rate: (a, b, c, d) of PathDynamics, e = Fv, f = dFv (viscous friction's rate);
 - joint jerk ``q' sddd + 3 q'' sd sdd + q''' sd^3`` (the corrected (2.25)).
 
-The PCTOM, the velocity limit curves and the transcription all read these rows, so a new
-kind of limit is added here once. Inputs may be numpy arrays (m, n) on a grid or CasADi
+The PCTOM, the velocity limit curves and the transcription all read these rows: a new kind
+of limit is a row of :data:`spctom_casadi.problem.limits.KINDS` plus its formula here
+(:data:`ROW_FORMULAS`). Inputs may be numpy arrays (m, n) on a grid or CasADi
 column vectors for one symbolic s.
 """
 
@@ -50,54 +51,80 @@ def _zeros_like(x, symbolic: bool):
     return ca.SX.zeros(x.shape) if symbolic else np.zeros_like(x)
 
 
-def second_order_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    """(lo, hi, names) of the second-order rows, in the order of :func:`second_order`."""
-    lo, hi, names = [limits.torque_min], [limits.torque_max], ["torque"] * limits.n
-    for name, bound, power in (
-        ("joint_acceleration", limits.acceleration_max, 1),
-        ("joint_velocity", limits.velocity_max, 2),
-    ):
-        if bound is not None:
-            lo, hi = lo + [-(bound**power)], hi + [bound**power]
-            names += [name] * limits.n
-    return np.concatenate(lo), np.concatenate(hi), tuple(names)
+def _torque(co, zero):
+    return co.A, co.B, co.Cg + co.Fc, co.Fv
 
 
-def third_order_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    """(lo, hi, names) of the third-order rows, in the order of :func:`third_order`."""
+def _joint_acceleration(co, zero):
+    return co.dq, co.ddq, zero, zero
+
+
+def _joint_velocity(co, zero):
+    return zero, co.dq * co.dq, zero, zero
+
+
+def _torque_rate(co, zero):
+    return co.a, co.b, co.c, co.d, co.Fv, co.dFv
+
+
+def _joint_jerk(co, zero):
+    return co.dq, 3 * co.ddq, co.dddq, zero, zero, zero
+
+
+# Per kind of limit (limits.KINDS): its row coefficients, (P, Q, R, S) for order 2 or
+# (a, b, c, d, e, f) for order 3, and the power its bound is raised to in the row.
+ROW_FORMULAS = {
+    "torque": (_torque, 1),
+    "torque_rate": (_torque_rate, 1),
+    "joint_acceleration": (_joint_acceleration, 1),
+    "joint_velocity": (_joint_velocity, 2),  # |q' sd| <= v squared: linear in x = sd^2
+    "joint_jerk": (_joint_jerk, 1),
+}
+
+
+def row_bounds(limits: Limits, order: int) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """(lo, hi, names) of the rows of one order, in the order of :data:`limits.KINDS`."""
     lo, hi, names = [], [], []
-    if limits.has_jerk:
-        lo, hi, names = [limits.jerk_min], [limits.jerk_max], ["torque_rate"] * limits.n
-    if limits.joint_jerk_max is not None:
-        lo, hi = lo + [-limits.joint_jerk_max], hi + [limits.joint_jerk_max]
-        names += ["joint_jerk"] * limits.n
+    for kind in limits.kinds:
+        if kind.order != order:
+            continue
+        power = ROW_FORMULAS[kind.name][1]
+        k_lo, k_hi = kind.bounds(limits)
+        lo.append(-(np.abs(k_lo) ** power) if power != 1 else k_lo)
+        hi.append(k_hi**power)
+        names += [kind.name] * limits.n
     if not lo:
         return np.zeros(0), np.zeros(0), ()
     return np.concatenate(lo), np.concatenate(hi), tuple(names)
 
 
-def second_order(co, limits: Limits) -> Rows:
-    """(P, Q, R) rows of torque, joint acceleration and joint velocity limits."""
+def second_order_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """(lo, hi, names) of the second-order rows, in the order of :func:`second_order`."""
+    return row_bounds(limits, 2)
+
+
+def third_order_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """(lo, hi, names) of the third-order rows, in the order of :func:`third_order`."""
+    return row_bounds(limits, 3)
+
+
+def rows(co, limits: Limits, order: int) -> Rows:
+    """The rows of one order for every kind the limits bound (coefficients side by side)."""
     sym = isinstance(co.A, ca.SX)
     zero = _zeros_like(co.dq, sym)
-    P, Q, R, S = [co.A], [co.B], [co.Cg + co.Fc], [co.Fv]
-    if limits.acceleration_max is not None:
-        P, Q, R, S = P + [co.dq], Q + [co.ddq], R + [zero], S + [zero]
-    if limits.velocity_max is not None:
-        P, Q, R, S = P + [zero], Q + [co.dq * co.dq], R + [zero], S + [zero]
-    return Rows(tuple(_cat(x, sym) for x in (P, Q, R, S)), *second_order_bounds(limits))
+    parts = [ROW_FORMULAS[k.name][0](co, zero) for k in limits.kinds if k.order == order]
+    coeffs = tuple(_cat([p[k] for p in parts], sym) for k in range(len(parts[0]))) if parts else ()
+    return Rows(coeffs, *row_bounds(limits, order))
+
+
+def second_order(co, limits: Limits) -> Rows:
+    """(P, Q, R, S) rows of torque, joint acceleration and joint velocity limits."""
+    return rows(co, limits, 2)
 
 
 def third_order(co, limits: Limits) -> Rows:
-    """(a, b, c, d) rows of torque-rate and joint-jerk limits (empty without either)."""
-    sym = isinstance(co.A, ca.SX)
-    parts, zero = [], _zeros_like(co.dq, sym)
-    if limits.has_jerk:
-        parts.append((co.a, co.b, co.c, co.d, co.Fv, co.dFv))
-    if limits.joint_jerk_max is not None:
-        parts.append((co.dq, 3 * co.ddq, co.dddq, zero, zero, zero))
-    coeffs = tuple(_cat([p[k] for p in parts], sym) for k in range(6)) if parts else ()
-    return Rows(coeffs, *third_order_bounds(limits))
+    """(a, b, c, d, e, f) rows of torque-rate and joint-jerk limits (empty without either)."""
+    return rows(co, limits, 3)
 
 
 def second_order_values(rows: Rows, sd, sdd):

@@ -47,7 +47,7 @@ def _rows_w(P, Q, R, lo, hi, z, p_tol: float = P_TOL):
     return w_lo, w_hi, z_ok
 
 
-def _rows_z(P, Q, R, lo, hi, p_tol: float = P_TOL):
+def rows_z(P, Q, R, lo, hi, p_tol: float = P_TOL):
     """Exact interval (z_lo, z_hi) of z for which some w satisfies every row (see module doc).
 
     Rows (m, n); lo, hi broadcast to them. An empty set gives z_lo > z_hi.
@@ -114,7 +114,7 @@ def sd2_interval(co: Coefficients, limits: Limits) -> tuple[np.ndarray, np.ndarr
 
 def sd2_interval_rows(rows: Rows) -> tuple[np.ndarray, np.ndarray]:
     """:func:`sd2_interval` for given second-order rows."""
-    x_lo, x_hi = _rows_z(*linear_in_x(rows), rows.lo, rows.hi)
+    x_lo, x_hi = rows_z(*linear_in_x(rows), rows.lo, rows.hi)
     return np.maximum(x_lo, 0.0), x_hi
 
 
@@ -142,7 +142,7 @@ def jerk_feasible(co: Coefficients, sd, limits: Limits, with_torque: bool = True
     sd = np.broadcast_to(np.asarray(sd, float), co.s.shape)[:, None]
     rows = third_order(co, limits)
     a, b, c, d, e, f = rows.coeffs
-    lo, hi = _rows_z(a, b * sd + e, c * sd**3 + d * sd + f * sd**2, rows.lo, rows.hi)
+    lo, hi = rows_z(a, b * sd + e, c * sd**3 + d * sd + f * sd**2, rows.lo, rows.hi)
     if with_torque:
         t_lo, t_hi = sdd_bounds(co, sd[:, 0], limits)
         lo, hi = np.maximum(lo, t_lo), np.minimum(hi, t_hi)

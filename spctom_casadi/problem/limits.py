@@ -1,10 +1,69 @@
-"""Actuator limits: torque (2.6) and torque rate, "jerk" (2.7), min and max per joint."""
+"""Actuator limits: torque (2.6) and torque rate, "jerk" (2.7), min and max per joint; and
+the one table of limit kinds (:data:`KINDS`) every other module reads.
+
+Adding a kind of limit: one row in :data:`KINDS`, its field in :class:`Limits`, and its row
+formula in :mod:`spctom_casadi.problem.constraints` (``ROW_FORMULAS``). The rows, the dense
+check, the model files, the spline problem and the plots take it from there.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class LimitKind:
+    """One kind of limit: how it is named, stored, sampled, drawn and read from files.
+
+    ``order``: 2 for a row in (sdd, sd^2) (the PCTOM can take it), 3 for a row in sddd.
+    ``fields``: the :class:`Limits` fields, (min, max) or (max,) for a symmetric bound.
+    ``sampled``: the :class:`~spctom_casadi.trajectory.Samples` attribute the dense check
+    compares. ``label``, ``units``: for plots and messages. ``file_key``: the key of a limits
+    file (None: read by the file's own rules, as torque and the jerk sets are).
+    """
+
+    name: str
+    order: int
+    fields: tuple[str, ...]
+    sampled: str
+    label: str
+    units: str
+    file_key: str | None = None
+
+    def present(self, limits: Limits) -> bool:
+        return getattr(limits, self.fields[-1]) is not None
+
+    def bounds(self, limits: Limits) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) per joint."""
+        if len(self.fields) == 2:
+            return getattr(limits, self.fields[0]), getattr(limits, self.fields[1])
+        hi = getattr(limits, self.fields[0])
+        return -hi, hi
+
+    @property
+    def symmetric(self) -> bool:
+        return len(self.fields) == 1
+
+
+KINDS = (
+    LimitKind("torque", 2, ("torque_min", "torque_max"), "torque", "torque", "N m"),
+    LimitKind("torque_rate", 3, ("jerk_min", "jerk_max"), "torque_rate", "jerk", "N m/s"),
+    LimitKind(
+        "joint_acceleration",
+        2,
+        ("acceleration_max",),
+        "qdd",
+        "joint acceleration",
+        "rad/s²",
+        "acceleration",
+    ),
+    LimitKind("joint_velocity", 2, ("velocity_max",), "qd", "joint velocity", "rad/s", "velocity"),
+    LimitKind("joint_jerk", 3, ("joint_jerk_max",), "qddd", "joint jerk", "rad/s³", "joint_jerk"),
+)
+KIND = {k.name: k for k in KINDS}
+JOINT_KINDS = tuple(k for k in KINDS if k.symmetric)  # optional |x| <= max per joint
 
 
 def _vector(values, n: int | None, what: str, source: str) -> np.ndarray:
@@ -29,7 +88,7 @@ class Limits:
     jerk_min: np.ndarray | None = None
     jerk_max: np.ndarray | None = None
     name: str = "custom"
-    velocity_max: np.ndarray | None = None  # |qd| [rad/s], optional
+    velocity_max: np.ndarray | None = None  # |qd| [rad/s], optional (KINDS)
     acceleration_max: np.ndarray | None = None  # |qdd| [rad/s^2], optional
     joint_jerk_max: np.ndarray | None = None  # |qddd| [rad/s^3], optional
 
@@ -51,7 +110,7 @@ class Limits:
             _check_pair(self.jerk_min, self.jerk_max, "jerk", source, n)
             if np.any(self.jerk_max <= 0) or np.any(self.jerk_min >= 0):
                 raise ValueError(f"{source}: jerk limits must bracket 0 (min < 0 < max)")
-        for what in ("velocity_max", "acceleration_max", "joint_jerk_max"):
+        for what in (k.fields[0] for k in JOINT_KINDS):
             v = getattr(self, what)
             if v is not None and (v.size != n or not np.all(v > 0) or not np.all(np.isfinite(v))):
                 raise ValueError(
@@ -69,24 +128,25 @@ class Limits:
 
     def torque_only(self) -> Limits:
         """The torque limits alone (the thesis's PCTOM)."""
-        return replace(
-            self,
-            jerk_min=None,
-            jerk_max=None,
-            velocity_max=None,
-            acceleration_max=None,
-            joint_jerk_max=None,
-        )
+        return self._without(k for k in KINDS if k.name != "torque")
 
     def without_rates(self) -> Limits:
         """Without the third-order limits (torque rate, joint jerk): what the PCTOM can
         enforce (torque, joint velocity and acceleration are rows in (sdd, sd^2))."""
-        return replace(self, jerk_min=None, jerk_max=None, joint_jerk_max=None)
+        return self._without(k for k in KINDS if k.order == 3)
+
+    def _without(self, kinds) -> Limits:
+        return replace(self, **{f: None for k in kinds for f in k.fields})
+
+    @property
+    def kinds(self) -> tuple[LimitKind, ...]:
+        """The kinds these limits bound, in the order of :data:`KINDS`."""
+        return tuple(k for k in KINDS if k.present(self))
 
     @property
     def has_rates(self) -> bool:
         """Any third-order limit (torque rate or joint jerk)."""
-        return self.has_jerk or self.joint_jerk_max is not None
+        return any(k.order == 3 for k in self.kinds)
 
     def with_joint_limits(self, velocity=None, acceleration=None, jerk=None) -> Limits:
         """The same limits plus joint velocity / acceleration / jerk bounds (symmetric)."""

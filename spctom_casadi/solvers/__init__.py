@@ -9,10 +9,17 @@ METHODS = ("ipopt", "pctom", "ftm", "quintic")
 def solve(method: str, dynamics, limits, **options):
     """A certified Trajectory by ``method`` (or PlanningError); ``options`` go to the solver.
 
+    Every solver takes the same keyword-only options: ``intervals`` (the grid), ``progress``
+    (a callable taking a line of text), ``tolerance`` (of the dense check, 1e-3),
+    ``max_backoffs`` (re-plans with backed-off limits after a failed check) and ``max_time``
+    (a bound on the *motion* time in s, not a wall-clock limit: no motion within it is
+    PlanningError INFEASIBLE); the quintic has no back-off (it stretches in time instead)
+    and no progress lines.
+
     - ``pctom``: :func:`.pctom.solve_pctom` on the limits without rates (torque, joint
       velocity and acceleration);
     - ``ipopt``: :func:`.transcription.solve_ipopt`;
-    - ``ftm``: :func:`.ftm_spline.solve_ftm`;
+    - ``ftm``: :func:`.ftm.method.solve_ftm`;
     - ``quintic``: :func:`.quintic.solve_quintic` when a ``duration`` or ``v_max``/``a_max``
       is given, else the fastest quintic within the limits, :func:`.quintic.stretch_to_limits`.
     """
@@ -30,6 +37,12 @@ def solve(method: str, dynamics, limits, **options):
         return solve_ftm(dynamics, limits, **options)
     if method == "quintic":
         from spctom_casadi.solvers.quintic import solve_quintic, stretch_to_limits
+
+        if options.get("allow_violation"):
+            raise ValueError(
+                "solve() returns certified plans only; call solvers.quintic.solve_quintic("
+                "..., allow_violation=True) for a quintic that may break its limits"
+            )
 
         if {"duration", "v_max", "a_max"} & set(options):
             return solve_quintic(dynamics, limits, **options)

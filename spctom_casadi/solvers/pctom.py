@@ -1,7 +1,7 @@
 """PCTOM: torque-limited path-constrained time-optimal motion (thesis 2.1, after [45], [54]).
 
-Method: reachability in x = sd^2 (as TOPP-RA) on a uniform grid of ``n_grid`` intervals,
-ds = 1 / n_grid, with sdd = u_i constant on interval i, so x is exactly linear in s there:
+Method: reachability in x = sd^2 (as TOPP-RA) on a uniform grid of ``intervals`` intervals,
+ds = 1 / intervals, with sdd = u_i constant on interval i, so x is exactly linear in s there:
 
     x_{i+1} = x_i + 2 ds u_i.
 
@@ -12,9 +12,9 @@ Each interval carries 4n linear rows in (x_i, u_i): the torque (2.42) at both of
 
 so both one-sided torques at every node obey the limits exactly; between the nodes the torque
 A(s) u + B(s) x(s) + Cg(s) is smooth and bulges past the chord by O(ds^2) only. The dense check
-of :meth:`Trajectory.certified` measures it: worst torque ratio 1 + 3e-5 at n_grid = 1000 and
+of :meth:`Trajectory.certified` measures it: worst torque ratio 1 + 3e-5 at 1000 intervals and
 1 + 1.7e-4 at 250 on the thesis cases, inside its 1e-3 tolerance; on coarser grids
-(n_grid <~ 100) :func:`solve_pctom` backs off the limits by the measured excess and re-plans.
+(<~ 100 intervals) :func:`solve_pctom` backs off the limits by the measured excess and re-plans.
 The price of the two-ended rows is a first-order (O(ds)) conservative error in the motion time.
 
 1. Backward pass: the controllable sets K_i = [0, c_i], K_N = {0} (rest at s = 1). The upper
@@ -30,19 +30,17 @@ The price of the two-ended rows is a first-order (O(ds)) conservative error in t
    switching points.
 
 The result (a :class:`Trajectory`, sdd = u_i per step, sddd = 0, t from
-dt_i = 2 ds / (sd_i + sd_{i+1}), the exact step time for constant sdd) carries in ``info``:
-``n_grid``; ``margin`` (the back-off used, normally 0); ``vlc`` (the VLC (2.47) at the nodes);
-``controllable_sd`` (sqrt(c_i)); ``switching_points`` (see :func:`switching_points`);
-``end_slopes_at_grid`` (the first-step secants of this grid, see :func:`end_slopes`);
-``forward_gap`` (round-off diagnostic); ``solve_seconds`` (coefficient evaluation and planning,
-the dense check excluded). The independent check against toppra's TOPPRA with the same
-two-ended discretization, on the same coefficients, gives the same motion times to 1e-5 s
+dt_i = 2 ds / (sd_i + sd_{i+1}), the exact step time for constant sdd) carries its
+diagnostics in ``info``, a :class:`PctomInfo`. The independent check against toppra's
+TOPPRA with the same two-ended discretization, on the same coefficients, gives the same motion times to 1e-5 s
 (benchmarks/bench_pctom.py).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,9 +49,31 @@ from spctom_casadi.problem import curves
 from spctom_casadi.problem.constraints import Rows, linear_in_x, second_order
 from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.solvers.certify import (
+    MAX_BACKOFFS,
+    TOLERANCE,
+    SolverInfo,
+    certify_with_backoff,
+    check_motion_time,
+)
 from spctom_casadi.trajectory import Trajectory
 
 METHOD = "pctom"
+
+
+@dataclass(kw_only=True)
+class PctomInfo(SolverInfo):
+    """The PCTOM's diagnostics (module docstring): ``intervals``; ``vlc`` (the VLC (2.47) at
+    the nodes); ``controllable_sd`` (sqrt(c_i)); ``switching_points`` (s, sd) of
+    :func:`switching_points`; ``end_slopes_at_grid`` (:func:`end_slopes` of this grid);
+    ``forward_gap`` (round-off diagnostic)."""
+
+    intervals: int
+    forward_gap: float = 0.0
+    vlc: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    controllable_sd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    switching_points: list[tuple[float, float]] = field(default_factory=list)
+    end_slopes_at_grid: tuple[float, float] = (0.0, 0.0)
 
 
 def _interval_rows(rows: Rows, ds: float):
@@ -79,7 +99,7 @@ def _u_lines(P, Q, R, lo, hi):
 def _backward_lines(P, Q, R, lo, hi, ds: float):
     """X_i (no bound from K_{i+1} above) and the lines c_i <= alpha c_{i+1} + beta (N, 2n).
 
-    X_i: the x-interval of the rows plus 0 <= x + 2 ds u (curves._rows_z with the step row
+    X_i: the x-interval of the rows plus 0 <= x + 2 ds u (curves.rows_z with the step row
     appended, upper end +inf). The lines pair the step row's upper end, u <= (c - x) / (2 ds),
     with every lower bound on u: l0 - k x <= (c - x) / (2 ds).
     """
@@ -88,7 +108,7 @@ def _backward_lines(P, Q, R, lo, hi, ds: float):
     Pz, Qz, Rz = np.hstack([P, 2 * ds * one]), np.hstack([Q, one]), np.hstack([R, 0 * one])
     loz = np.hstack([np.broadcast_to(lo, P.shape), 0 * one])
     hiz = np.hstack([np.broadcast_to(hi, P.shape), np.inf * one])
-    x_lo, X = curves._rows_z(Pz, Qz, Rz, loz, hiz)
+    x_lo, X = curves.rows_z(Pz, Qz, Rz, loz, hiz)
     k, l0, _ = _u_lines(P, Q, R, lo, hi)
     g = 1.0 / (2 * ds) - k
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -168,41 +188,47 @@ def _check_vlc(s: np.ndarray, vlc: np.ndarray, sd: np.ndarray | None = None) -> 
 def solve_pctom(
     dynamics: PathDynamics,
     limits: Limits,
-    n_grid: int = 1000,
-    margin: float = 0.0,
-    check_per_interval: int = 8,
-    max_backoffs: int = 4,
+    *,
+    intervals: int = 1000,
+    progress: Callable[[str], None] | None = None,
+    tolerance: float = TOLERANCE,
+    max_backoffs: int = MAX_BACKOFFS,
+    max_time: float | None = None,
 ) -> Trajectory:
     """Time-optimal rest-to-rest motion under the torque limits only (jerk limits ignored).
 
-    ``n_grid`` intervals of a uniform s grid. ``margin`` shrinks every torque range about its
-    midpoint by that fraction before planning. If the dense check still finds a torque
-    ratio r > 1 + 1e-3 between the nodes (coarse grids: r - 1 is O(ds^2)), the plan is redone
-    with the margin raised by 1.25 (r - 1), at most ``max_backoffs`` times; ``info["margin"]`` is
-    the margin used. Returns a certified :class:`Trajectory` (method "pctom"); raises
-    PlanningError (Status.INFEASIBLE) when gravity alone breaks a limit or the VLC vanishes
-    inside the path, (Status.LIMITS_VIOLATED) when the back-offs do not suffice.
+    ``intervals`` of a uniform s grid. If the dense check finds a ratio above 1 + ``tolerance``
+    between the nodes (coarse grids: r - 1 is O(ds^2)), the plan is redone with the ranges
+    shrunk (:func:`~spctom_casadi.solvers.certify.certify_with_backoff`), at most
+    ``max_backoffs`` times; ``info.margin`` is the margin used. ``max_time``: a bound on the
+    motion time (PlanningError INFEASIBLE above it). Returns a certified :class:`Trajectory`
+    (method "pctom"); raises PlanningError (Status.INFEASIBLE) when gravity alone breaks a
+    limit or the VLC vanishes inside the path, (Status.LIMITS_VIOLATED) when the back-offs do
+    not suffice.
     """
     t0 = time.perf_counter()
     limits = limits.without_rates()
     limits.check_robot(dynamics.n)
-    if n_grid < 2:
-        raise ValueError(f"n_grid must be at least 2, got {n_grid}")
-    co = dynamics.evaluate(np.linspace(0.0, 1.0, n_grid + 1))
-    for attempt in range(max_backoffs + 1):
-        traj = _plan(dynamics, co, limits, margin)
-        traj.info["solve_seconds"] = time.perf_counter() - t0
-        try:
-            return traj.certified(per_interval=check_per_interval)
-        except PlanningError as err:
-            if err.status != Status.LIMITS_VIOLATED or attempt == max_backoffs:
-                raise
-            margin += 1.25 * (traj.check_result.worst - 1)
-    raise AssertionError("unreachable")
+    if int(intervals) != intervals or intervals < 2:
+        raise ValueError(f"intervals must be an integer of at least 2, got {intervals}")
+    co = dynamics.evaluate(np.linspace(0.0, 1.0, int(intervals) + 1))
+
+    def plan(margin: float) -> Trajectory:
+        traj = plan_pctom(dynamics, co, limits, margin)
+        traj.info.solve_seconds = time.perf_counter() - t0
+        return traj
+
+    traj = certify_with_backoff(
+        plan, max_backoffs=max_backoffs, tolerance=tolerance, progress=progress
+    )
+    return check_motion_time(traj, max_time)
 
 
-def _plan(dynamics: PathDynamics, co: Coefficients, limits: Limits, margin: float) -> Trajectory:
-    """One backward/forward pass on the grid co.s with the limits shrunk by ``margin``."""
+def plan_pctom(
+    dynamics: PathDynamics, co: Coefficients, limits: Limits, margin: float = 0.0
+) -> Trajectory:
+    """One backward/forward pass on the grid co.s with every range shrunk about its midpoint
+    to ``1 - margin`` of itself; not certified (:func:`solve_pctom` certifies it)."""
     s, n_grid = co.s, co.s.size - 1
     ds = 1.0 / n_grid
     rows = second_order(co, limits)
@@ -220,16 +246,18 @@ def _plan(dynamics: PathDynamics, co: Coefficients, limits: Limits, margin: floa
     sd = np.sqrt(x)
     _check_vlc(s, vlc, sd)
     t = np.concatenate([[0.0], np.cumsum(2 * ds / (sd[:-1] + sd[1:]))])
-    info = {
-        "n_grid": n_grid,
-        "margin": margin,
-        "forward_gap": gap,
-        "vlc": vlc,
-        "controllable_sd": np.sqrt(c),
-        "switching_points": switching_points(s, sd, _labels(*lines, x, u)),
-        "end_slopes_at_grid": _secants(u[0], u[-1], ds),
-    }
-    return Trajectory(dynamics, limits, t, s, sd, u, np.zeros(n_grid), METHOD, info=info)
+    info = PctomInfo(
+        intervals=n_grid,
+        margin=margin,
+        forward_gap=gap,
+        vlc=vlc,
+        controllable_sd=np.sqrt(c),
+        switching_points=switching_points(s, sd, _labels(*lines, x, u)),
+        end_slopes_at_grid=_secants(u[0], u[-1], ds),
+    )
+    return Trajectory(
+        dynamics, limits, t, s, sd, u, np.zeros(n_grid), METHOD, info=info, sdd_jumps="nodes"
+    )
 
 
 def _labels(k, l0, h0, x, u, rtol: float = 1e-6) -> np.ndarray:

@@ -17,16 +17,18 @@ within ``|s''''| h^4 / 24`` and ``|s''''| h^3 / 12`` (Taylor expansion; ``|s''''
 t_q^4``). The jerk itself is a staircase: within ``|s''''| h / 2`` of the true jerk.
 
 The quintic is not time-optimal and nothing keeps it within the actuator limits: it is returned
-with its dense check and status SUCCESS when within them; otherwise PlanningError
-(LIMITS_VIOLATED), unless ``allow_violation`` (the tracking study runs the thesis's 2.0 s
-quintic whatever it does). :func:`stretch_to_limits` finds the fastest quintic within the torque
-and jerk limits (a feasible initial guess for the transcription solvers).
+certified (:meth:`Trajectory.certified`, as every solver's plan) when within them; otherwise
+PlanningError (LIMITS_VIOLATED), unless ``allow_violation`` (the tracking study runs the
+thesis's 2.0 s quintic whatever it does): then it comes back with status LIMITS_VIOLATED, a
+motion to simulate, not a plan. :func:`stretch_to_limits` finds the fastest quintic within
+the torque and jerk limits (a feasible initial guess for the transcription solvers).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,10 +36,28 @@ from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem import constraints
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.solvers.certify import TOLERANCE, SolverInfo, check_motion_time
 from spctom_casadi.trajectory import Trajectory
 
 PEAK_VELOCITY = 15.0 / 8.0  # max s'(u) (4.8)
 PEAK_ACCELERATION = 5.77  # max |s''(u)| = 10/sqrt(3) = 5.7735, rounded as in (4.9)
+STRETCHES = 20  # stretch_to_limits: at most this many 0.2 % stretches to pass the dense check
+
+
+@dataclass(kw_only=True)
+class QuinticInfo(SolverInfo):
+    """The quintic's diagnostics: its ``duration`` t_q and where it came from
+    (``duration_source``: given, v_max/a_max (4.7-4.9) or the bisection of
+    :func:`stretch_to_limits`, with its ``bracket``), the path length and end-effector limits
+    when they set it, and ``stretches`` (the 0.2 % stretches the dense check asked for)."""
+
+    duration: float = 0.0
+    duration_source: str = "given"
+    path_length: float | None = None
+    v_max: float | None = None
+    a_max: float | None = None
+    bracket: tuple[float, float] | None = None
+    stretches: int = 0
 
 
 def quintic_profile(u) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -72,7 +92,7 @@ def quintic_trajectory(
     limits: Limits,
     duration: float,
     intervals: int = 400,
-    info: dict | None = None,
+    info: QuinticInfo | None = None,
 ) -> Trajectory:
     """The quintic of duration t_q on ``intervals`` uniform intervals (mean-jerk cubics)."""
     if not (math.isfinite(duration) and duration > 0):
@@ -83,7 +103,9 @@ def quintic_trajectory(
     s, ds, dds, _ = quintic_profile(u)
     t, sd, sdd = u * duration, ds / duration, dds / duration**2
     sddd = np.diff(sdd) / np.diff(t)  # the interval's mean jerk: sdd exact at both ends
-    return Trajectory(dynamics, limits, t, s, sd, sdd[:-1], sddd, "quintic", info=info or {})
+    info = info or QuinticInfo()
+    info.duration = float(duration)
+    return Trajectory(dynamics, limits, t, s, sd, sdd[:-1], sddd, "quintic", info=info)
 
 
 def solve_quintic(
@@ -94,48 +116,37 @@ def solve_quintic(
     v_max: float | None = None,
     a_max: float | None = None,
     intervals: int = 400,
+    tolerance: float = TOLERANCE,
+    max_time: float | None = None,
     allow_violation: bool = False,
 ) -> Trajectory:
-    """The rest-to-rest quintic along the path (4.7-4.11), densely checked against ``limits``.
+    """The rest-to-rest quintic along the path (4.7-4.11), certified against ``limits``.
 
     Give ``duration`` (t_q in s) or the end-effector limits ``v_max`` [m/s] and/or ``a_max``
     [m/s^2] with d = ``dynamics.path.length()``. Raises PlanningError(LIMITS_VIOLATED) when the
-    quintic breaks a limit, unless ``allow_violation`` (then its status says so).
+    quintic breaks a limit. With ``allow_violation`` (the tracking study's thesis quintic) it
+    is returned instead, with status LIMITS_VIOLATED and its check: not a plan, and never
+    returned by :func:`spctom_casadi.solvers.solve`, which refuses the option.
     """
     start = time.perf_counter()
     limits.check_robot(dynamics.n)
-    info: dict = {"duration_source": "given"}
+    info = QuinticInfo()
     if duration is None:
         d = dynamics.path.length()
         duration = quintic_duration(d, v_max, a_max)
-        info = {
-            "duration_source": "v_max/a_max (4.7-4.9)",
-            "path_length": d,
-            "v_max": v_max,
-            "a_max": a_max,
-        }
+        info = QuinticInfo(
+            duration_source="v_max/a_max (4.7-4.9)", path_length=d, v_max=v_max, a_max=a_max
+        )
     elif v_max is not None or a_max is not None:
         raise ValueError("give either duration or v_max/a_max, not both")
     traj = quintic_trajectory(dynamics, limits, float(duration), intervals, info)
-    check = traj.check()
-    traj.info |= {
-        "duration": float(duration),
-        "solve_seconds": time.perf_counter() - start,
-        "max_torque_ratio": check.max_torque_ratio,
-        "max_jerk_ratio": check.max_jerk_ratio,
-    }
-    if check.ok:
-        return traj
-    traj.status = Status.LIMITS_VIOLATED
-    if allow_violation:
-        return traj
-    raise PlanningError(
-        Status.LIMITS_VIOLATED,
-        f"quintic in {duration:.4g} s breaks the limits: torque ratio "
-        f"{check.max_torque_ratio:.4f}, jerk ratio {check.max_jerk_ratio}",
-        traj.info,
-        traj,
-    )
+    traj.info.solve_seconds = time.perf_counter() - start
+    try:
+        return check_motion_time(traj.certified(tolerance=tolerance), max_time)
+    except PlanningError as err:
+        if not (allow_violation and err.status == Status.LIMITS_VIOLATED):
+            raise
+    return traj  # status LIMITS_VIOLATED, set by certified()
 
 
 def _worst_ratio(co, ds, dds, ddds, limits: Limits, duration: float) -> float:
@@ -154,6 +165,8 @@ def stretch_to_limits(
     limits: Limits,
     *,
     intervals: int = 400,
+    tolerance: float = TOLERANCE,
+    max_time: float | None = None,
     rtol: float = 1e-4,
     samples: int = 4001,
 ) -> Trajectory:
@@ -177,14 +190,18 @@ def stretch_to_limits(
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
-    info = {"duration_source": "stretch_to_limits (bisection)", "bracket": (lo, hi)}
-    for _ in range(20):
-        traj = quintic_trajectory(dynamics, limits, hi, intervals, dict(info))
-        if traj.check().ok:
-            traj.info |= {"duration": hi, "solve_seconds": time.perf_counter() - start}
-            return traj.certified()
-        hi *= 1.002
-    raise PlanningError(Status.ERROR, "stretched quintic fails its dense check", info)
+    bracket = (lo, hi)
+    for k in range(STRETCHES):
+        info = QuinticInfo(duration_source="stretch_to_limits (bisection)", bracket=bracket)
+        traj = quintic_trajectory(dynamics, limits, hi, intervals, info)
+        traj.info.stretches, traj.info.solve_seconds = k, time.perf_counter() - start
+        try:
+            return check_motion_time(traj.certified(tolerance=tolerance), max_time)
+        except PlanningError as err:
+            if err.status != Status.LIMITS_VIOLATED:
+                raise
+        hi *= 1.002  # not a back-off of the limits: a slower quintic of the same shape
+    raise PlanningError(Status.ERROR, "stretched quintic fails its dense check", traj.info)
 
 
 def _bracket(feasible, t0: float = 1.0, grow: int = 40) -> tuple[float, float]:

@@ -15,14 +15,17 @@ ranges as NLP *parameters*: a solve with other limits reuses the built solver.
 
 Between-node safety (decision): interior check points (default 1, the midpoint), then the
 dense check of the returned Trajectory; if it fails by more than 0.1 %, the back-off m is
-raised to the measured excess and the NLP re-solved warm (at most ``max_backoffs`` times).
+raised to the measured excess and the NLP re-solved warm (at most ``max_backoffs`` times;
+:mod:`spctom_casadi.solvers.certify`, as every solver).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from types import SimpleNamespace
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -36,13 +39,42 @@ from spctom_casadi.problem.constraints import (
 )
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.solvers.certify import (
+    MAX_BACKOFFS,
+    TOLERANCE,
+    SolverInfo,
+    certify_with_backoff,
+)
 from spctom_casadi.trajectory import Trajectory
 
 FAIL_STATUS = {
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
     "User_Requested_Stop": Status.INTERRUPTED,
 }
-DENSE_PER_INTERVAL = 8
+
+
+@dataclass(kw_only=True)
+class IpoptInfo(SolverInfo):
+    """The transcription's diagnostics: Ipopt's last status and its iterations over every
+    back-off solve, the grid, its check points, the NLP build time; after
+    :func:`solve_ipopt`, ``mesh`` ((N, T) of every grid solved) and the ``guess``'s method."""
+
+    intervals: int
+    check_points: int
+    ipopt_status: str = ""
+    ipopt_iterations: int = 0
+    build_seconds: float = 0.0
+    mesh: list[tuple[int, float]] = field(default_factory=list)
+    guess: str = ""
+
+
+class NlpSymbols(NamedTuple):
+    """The NLP's symbols: decision vector w, parameters p, constraints g(w, p) (for
+    derivative checks of the built problem)."""
+
+    w: ca.MX
+    p: ca.MX
+    g: ca.MX
 
 
 def coefficient_function(
@@ -174,6 +206,7 @@ class Transcription:
         fractions = np.linspace(0.0, 1.0, check_points + 2)
         self.points = fractions.size
         self.template = limits or _default_template(self.n)
+        self.last_solution: np.ndarray | None = None  # the start of a solve without a guess
         self.kinds = _kinds(self.template)
         K = coefficient_function(dynamics, self.template, coefficients)
         r2, r3 = K.size_out(0)[0], K.size_out(1)[0]
@@ -194,7 +227,7 @@ class Transcription:
             ca.vec(defect), ca.vec(H[1:] - H[:-1]), scale * ca.vec(torque), scale * ca.vec(jerk)
         )
         self._ng = (3 * N + N - 1, torque.numel(), jerk.numel())
-        self.w, self.p, self.g = w, p, g  # kept for derivative checks
+        self.symbols = NlpSymbols(w, p, g)
         self.constraints = ca.Function("g", [w, p], [g])
         opts = {
             "ipopt.print_level": 0,
@@ -230,11 +263,15 @@ class Transcription:
         self,
         limits: Limits,
         guess: Trajectory | None = None,
-        max_backoffs: int = 4,
-        tolerance: float = 1e-3,
+        *,
+        progress: Callable[[str], None] | None = None,
+        tolerance: float = TOLERANCE,
+        max_backoffs: int = MAX_BACKOFFS,
         max_time: float | None = None,
     ) -> Trajectory:
-        """Minimum-time motion within ``limits`` from the initial guess ``guess``.
+        """Minimum-time motion within ``limits`` from the initial guess ``guess``, certified
+        (:func:`~spctom_casadi.solvers.certify.certify_with_backoff`: a back-off re-solve
+        starts warm from the last solution).
 
         Without a guess the last solution of this NLP is the start (a warm re-plan, e.g. with
         new jerk limits). ``max_time`` bounds the motion time (default 100x the guess's): a
@@ -247,53 +284,50 @@ class Transcription:
                 f"this NLP has rows for {self.kinds}, the limits have "
                 f"{_kinds(limits)}: build a Transcription with limits=..."
             )
-        w0, margin, t0 = self._start(guess), 0.0, time.perf_counter()
+        w0, t0 = self._start(guess), time.perf_counter()
         t_guess = float(np.sum(w0[: self.N]))
         if max_time is not None:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
         lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
         iterations = 0
-        for attempt in range(max_backoffs + 1):
+
+        def plan(margin: float) -> Trajectory:
+            nonlocal w0, iterations
             sol = self.solver(
                 x0=w0, p=self.parameters(limits, margin), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
             )
             stats = self.solver.stats()
             iterations += int(stats["iter_count"])
-            info = self._info(stats, iterations, margin, attempt, time.perf_counter() - t0)
+            info = self._info(stats, iterations, margin, time.perf_counter() - t0)
             if not stats["success"]:
                 status = FAIL_STATUS.get(stats["return_status"], Status.NOT_CONVERGED)
                 raise PlanningError(status, f"Ipopt: {stats['return_status']}", info)
-            traj = self.trajectory(np.asarray(sol["x"]).ravel(), limits, info)
-            check = traj.check(per_interval=DENSE_PER_INTERVAL, tolerance=tolerance)
-            if check.ok:
-                self._last = np.asarray(sol["x"]).ravel()
-                return traj
-            worst = check.worst
-            margin = 1 - (1 - margin) / worst * (1 - tolerance / 4)
-            w0 = np.asarray(sol["x"]).ravel()
-        return traj.certified(per_interval=DENSE_PER_INTERVAL, tolerance=tolerance)
+            w0 = np.asarray(sol["x"]).ravel()  # a back-off re-solve starts from here
+            return self.trajectory(w0, limits, info)
+
+        traj = certify_with_backoff(
+            plan, max_backoffs=max_backoffs, tolerance=tolerance, progress=progress
+        )
+        self.last_solution = w0.copy()
+        return traj
 
     def _start(self, guess: Trajectory | None) -> np.ndarray:
         if guess is not None:
             return self.initial_point(guess)
-        if getattr(self, "_last", None) is None:
+        if self.last_solution is None:
             raise ValueError("no guess given and no earlier solution to start from")
-        return self._last.copy()
+        return self.last_solution.copy()
 
-    def _info(
-        self, stats: dict, iterations: int, margin: float, attempt: int, seconds: float
-    ) -> dict:
-        return {
-            "solver": "ipopt",
-            "ipopt_status": stats["return_status"],
-            "ipopt_iterations": iterations,
-            "intervals": self.N,
-            "check_points": self.points - 2,
-            "backoff": margin,
-            "backoff_solves": attempt,
-            "build_seconds": self.build_seconds,
-            "solve_seconds": seconds,
-        }
+    def _info(self, stats: dict, iterations: int, margin: float, seconds: float) -> IpoptInfo:
+        return IpoptInfo(
+            ipopt_status=stats["return_status"],
+            ipopt_iterations=iterations,
+            intervals=self.N,
+            check_points=self.points - 2,
+            margin=margin,
+            build_seconds=self.build_seconds,
+            solve_seconds=seconds,
+        )
 
     def initial_point(self, guess: Trajectory) -> np.ndarray:
         """Decision vector from any Trajectory, sampled at N + 1 equal time steps."""
@@ -304,7 +338,7 @@ class Transcription:
         U = np.diff(sdd) / (T / self.N)
         return self.layout.join(T, np.vstack([s, sd, sdd]), U)
 
-    def trajectory(self, w: np.ndarray, limits: Limits, info: dict) -> Trajectory:
+    def trajectory(self, w: np.ndarray, limits: Limits, info: IpoptInfo) -> Trajectory:
         H, X, U = (np.asarray(v) for v in self.layout.split(ca.DM(w)))
         t = np.r_[0.0, np.cumsum(H.ravel())]
         # Ipopt may relax the bound sd >= 0 by ~1e-8 (bound_relax_factor): clip it.
@@ -360,20 +394,27 @@ def solve_ipopt(
     limits: Limits,
     *,
     intervals: int = 200,
+    progress: Callable[[str], None] | None = None,
+    tolerance: float = TOLERANCE,
+    max_backoffs: int = MAX_BACKOFFS,
+    max_time: float | None = None,
     guess="quintic",
     refine_tol: float | None = None,
     max_intervals: int = 3200,
-    progress=None,
     **options,
 ) -> Trajectory:
-    """Time-optimal SPCTOM by direct transcription; with ``refine_tol``, the grid N doubles
-    (warm-started from the last solution) until T changes by less than ``refine_tol``
-    relatively. ``info['mesh']`` lists (N, T) of every solve."""
+    """Time-optimal SPCTOM by direct transcription, certified; with ``refine_tol``, the grid
+    N doubles (warm-started from the last solution) until T changes by less than
+    ``refine_tol`` relatively. ``tolerance``, ``max_backoffs``, ``max_time`` go to
+    :meth:`Transcription.solve`, ``options`` to :class:`Transcription`. ``info.mesh`` lists
+    (N, T) of every solve."""
     _check_limits(limits, dynamics.n)
     start = initial_guess(dynamics, limits, guess)
     mesh, N = [], intervals
+    solve_options = {"tolerance": tolerance, "max_backoffs": max_backoffs, "max_time": max_time}
     while True:
-        traj = Transcription(dynamics, N, limits=limits, **options).solve(limits, start)
+        tr = Transcription(dynamics, N, limits=limits, **options)
+        traj = tr.solve(limits, start, progress=progress, **solve_options)
         mesh.append((N, traj.motion_time))
         if progress:
             progress(f"ipopt N={N}: T = {traj.motion_time:.5f} s")
@@ -381,6 +422,6 @@ def solve_ipopt(
             len(mesh) > 1 and abs(mesh[-1][1] - mesh[-2][1]) <= refine_tol * mesh[-1][1]
         )
         if done or max_intervals < 2 * N:
-            traj.info |= {"mesh": mesh, "guess": getattr(start, "method", str(guess))}
+            traj.info.mesh, traj.info.guess = mesh, getattr(start, "method", str(guess))
             return traj
         start, N = traj, 2 * N

@@ -17,19 +17,28 @@ Chapter 3 and Appendix A, run as in section 4.1:
 4. The returned Trajectory is the winner's A-8..A-10 motion itself, certified by the dense
    check (ratio <= 1.001). If it is broken between grid nodes by more than 0.1 %, the limits
    are backed off by the measured excess and the last start re-run from the winner (at most
-   ``max_backoffs`` times), as the other solvers do.
+   ``max_backoffs`` times), by :func:`spctom_casadi.solvers.certify.certify_with_backoff`
+   as every solver.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.solvers.certify import (
+    MAX_BACKOFFS,
+    TOLERANCE,
+    SolverInfo,
+    certify_with_backoff,
+    check_motion_time,
+)
 from spctom_casadi.solvers.ftm.optimizer import FTMResult, minimize_ftm
 from spctom_casadi.solvers.ftm.phase_spline import PhaseSpline, SplineProblem
 from spctom_casadi.solvers.pctom import end_slopes, solve_pctom
@@ -37,13 +46,42 @@ from spctom_casadi.trajectory import Trajectory
 
 METHOD = "ftm"
 DEFAULT_STARTS = (0.3, 0.5, 0.7, 0.9)  # x = c (1, ..., 1): the thesis prints no guesses
-CHECK_TOLERANCE = 1e-3  # the dense check's 0.1 %
 
 
-def reference_pctom(dynamics: PathDynamics, limits: Limits, n_grid: int) -> Trajectory:
-    """The PCTOM of the normalization (3.6), on ``n_grid`` intervals (raises PlanningError
+@dataclass(kw_only=True)
+class FtmInfo(SolverInfo):
+    """The FTM's diagnostics: the end model and its blends; every start, restart and
+    back-off run (x0, time, x, feasible, status, evaluations, iterations); the winner's
+    ``knots`` (s, sd), normalized ``x``, ``end_slopes`` and the ``normalizers`` (3.6); the
+    grids (``intervals`` of the motion time, ``reference_intervals`` of the PCTOM) and the
+    PCTOM's time; the motion's ``sdd_start`` and ``end_jump`` (the jumps of sdd the end
+    models make)."""
+
+    end_model: str
+    blend: tuple[float, float] | None = None
+    start_times: list[float] = field(default_factory=list)
+    restart_times: list[float] = field(default_factory=list)
+    starts: list[dict] = field(default_factory=list)
+    restarts: list[dict] = field(default_factory=list)
+    knots: list[tuple[float, float]] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    end_slopes: tuple[float, float] = (0.0, 0.0)
+    normalizers: list[float] = field(default_factory=list)
+    intervals: int = 0
+    reference_intervals: int = 0
+    pctom_time: float = 0.0
+    evaluations: int = 0
+    iterations: int = 0
+    backoff_runs: list[dict] = field(default_factory=list)
+    ftm_status: str = ""
+    sdd_start: float = 0.0
+    end_jump: float = 0.0
+
+
+def reference_pctom(dynamics: PathDynamics, limits: Limits, intervals: int) -> Trajectory:
+    """The PCTOM of the normalization (3.6), on ``intervals`` intervals (raises PlanningError
     INFEASIBLE when even the torque limits admit no motion)."""
-    return solve_pctom(dynamics, limits.torque_only(), n_grid=n_grid)
+    return solve_pctom(dynamics, limits.torque_only(), intervals=intervals)
 
 
 def choose_knots(pctom: Trajectory, knots) -> np.ndarray:
@@ -54,14 +92,14 @@ def choose_knots(pctom: Trajectory, knots) -> np.ndarray:
         kind = knots or "pctom"
         if kind not in ("pctom", "pctom+midpoints"):
             raise ValueError(f"knots must be 'pctom', 'pctom+midpoints' or a list, got {kind!r}")
-        s = np.array([p[0] for p in pctom.info["switching_points"]], dtype=float)
+        s = np.array([p[0] for p in pctom.info.switching_points], dtype=float)
         s = s[(s > 0) & (s < 1)]
         if s.size == 0:
             raise PlanningError(
                 Status.ERROR,
                 f"{METHOD}: the PCTOM has no switching point to "
                 "put knots at; pass knots=[s_1, ...]",
-                dict(pctom.info),
+                pctom.info,
             )
         if kind == "pctom+midpoints":
             s = np.r_[s[0] / 2, s, (1 + s[-1]) / 2]
@@ -168,67 +206,68 @@ def _starts(starts, n: int) -> list[np.ndarray]:
     return out
 
 
-def _certify(
-    problem: SplineProblem, best: FTMResult, seed: int, options: dict, max_backoffs: int, say
-) -> tuple[Trajectory, FTMResult, list[dict]]:
-    """The winner's motion, densely checked; on a violation beyond 0.1 % the limits are backed
-    off by the measured excess and the FTM re-run from the winner. Returns the (unraised)
-    trajectory, the result it comes from and the records of the back-off runs."""
-    runs = []
-    for attempt in range(max_backoffs + 1):
-        traj = problem.trajectory(best.x, METHOD)
-        check = traj.check(per_interval=8, tolerance=CHECK_TOLERANCE)
-        if check.ok or attempt == max_backoffs:
-            return traj, best, runs
-        worst = check.worst
-        problem.margin = 1 - (1 - problem.margin) / worst * (1 - CHECK_TOLERANCE / 4)
-        say(
-            f"ftm: dense check ratio {worst:.5f} > {1 + CHECK_TOLERANCE}: limits backed off "
-            f"by {problem.margin:.2e}, re-running from the winner"
-        )
-        safe = safe_point(problem, best.x.size)
-        x0, best = best.x, _minimize(problem, best.x, seed + 1000 + attempt, safe, options)
-        runs.append(_record(x0, best) | {"margin": problem.margin})
-        if not best.feasible:
-            raise PlanningError(
-                Status.INFEASIBLE,
-                f"{METHOD}: no feasible spline after "
-                f"backing off the limits by {problem.margin:.2e}",
-            )
-    raise AssertionError("unreachable")  # pragma: no cover
+def _backoff_plan(problem: SplineProblem, best: FTMResult, seed: int, options: dict):
+    """``plan(margin)`` for :func:`certify_with_backoff`: the winner's motion at margin 0;
+    at a larger margin the FTM re-run from the last winner with the limits backed off.
+    Returns the plan, the records of the back-off runs (filled as it runs) and its state
+    (``state["best"]``: the result the last plan comes from)."""
+    runs: list[dict] = []
+    state = {"best": best}
+
+    def plan(margin: float) -> Trajectory:
+        if margin > problem.margin:
+            problem.margin = margin
+            safe = safe_point(problem, best.x.size)
+            x0 = state["best"].x
+            state["best"] = _minimize(problem, x0, seed + 1000 + len(runs), safe, options)
+            runs.append(_record(x0, state["best"]) | {"margin": margin})
+            if not state["best"].feasible:
+                raise PlanningError(
+                    Status.INFEASIBLE,
+                    f"{METHOD}: no feasible spline after backing off the limits by {margin:.2e}",
+                )
+        traj = problem.trajectory(state["best"].x, METHOD)
+        traj.sdd_jumps = "ends"  # the end models jump in sdd at rest and at node N-1
+        return traj
+
+    return plan, runs, state
 
 
 def solve_ftm(
     dynamics: PathDynamics,
     limits: Limits,
     *,
+    intervals=250,
+    progress: Callable[[str], None] | None = None,
+    tolerance: float = TOLERANCE,
+    max_backoffs: int = MAX_BACKOFFS,
+    max_time: float | None = None,
     knots=None,
-    grid=250,
     starts=None,
     seed: int = 0,
-    progress: Callable[[str], None] | None = None,
     end_model: str = "jerk",
-    reference_grid: int | None = None,
+    reference_intervals: int | None = None,
     restarts: int = 3,
     step: float = 0.2,
     tol: float = 1e-4,
     max_evaluations: int = 20000,
-    max_backoffs: int = 3,
     blend: float | None = None,
 ) -> Trajectory:
     """SPCTOM by the thesis's spline + FTM method (module docstring); a certified Trajectory.
 
     ``knots``: None or 'pctom' (the PCTOM's switching points), 'pctom+midpoints', or a list
-    of s. ``grid``: intervals of the uniform s grid of the motion time (A-8..A-10), or the grid
-    itself; the thesis's grids are 250 (elbow) and 100 (SCORBOT) intervals. ``reference_grid``:
-    intervals of the PCTOM giving the knots and normalizers (default: ``grid``). ``starts``:
-    initial guesses (scalars c for c (1, ..., 1), or vectors of p + 2 entries); default
-    0.3, 0.5, 0.7, 0.9. ``end_model``: 'jerk' (ends sd ~ s^(2/3) and a start free of the
-    steps' parasitic mode; the default, as it converges with the grid) or 'linear' (the
-    thesis's spline and steps literally). ``step``, ``tol``, ``max_evaluations``: FTM settings
-    per run (first simplex side, stopping tolerance, evaluation budget). ``blend``: the width
-    in s of the 'jerk' model's end blends (default: half the way to the nearest knot).
-    ``progress``: called with a line of text per start.
+    of s. ``intervals``: intervals of the uniform s grid of the motion time (A-8..A-10), or
+    the grid itself; the thesis's grids are 250 (elbow) and 100 (SCORBOT) intervals.
+    ``reference_intervals``: intervals of the PCTOM giving the knots and normalizers
+    (default: ``intervals``). ``starts``: initial guesses (scalars c for c (1, ..., 1), or
+    vectors of p + 2 entries); default 0.3, 0.5, 0.7, 0.9. ``end_model``: 'jerk' (ends
+    sd ~ s^(2/3) and a start free of the steps' parasitic mode; the default, as it converges
+    with the grid) or 'linear' (the thesis's spline and steps literally). ``step``, ``tol``,
+    ``max_evaluations``: FTM settings per run (first simplex side, stopping tolerance,
+    evaluation budget). ``blend``: the width in s of the 'jerk' model's end blends (default:
+    half the way to the nearest knot). ``progress``: called with a line of text per start.
+    ``tolerance``, ``max_backoffs``: the dense check's (module docstring, step 4);
+    ``max_time``: a bound on the motion time (PlanningError INFEASIBLE above it).
 
     Raises ValueError for limits without jerk limits or bad knots; PlanningError INFEASIBLE
     when the PCTOM or every spline is infeasible, ERROR when the default knots are wanted
@@ -236,7 +275,8 @@ def solve_ftm(
     """
     t0 = time.perf_counter()
     say = progress or (lambda _msg: None)
-    n_ref = reference_grid or (int(grid) if np.isscalar(grid) else 250)
+    grid = intervals
+    n_ref = reference_intervals or (int(grid) if np.isscalar(grid) else 250)
     pctom = reference_pctom(dynamics, limits, n_ref)
     knots_s = choose_knots(pctom, knots)
     scale = normalizers(pctom, knots_s, 1.0 / n_ref)
@@ -253,9 +293,18 @@ def solve_ftm(
         progress=say,
         **options,
     )
-    traj, best, backoffs = _certify(problem, best, seed, options, max_backoffs, say)
-    traj.info = _info(problem, pctom, best, first, again, backoffs, n_ref, time.perf_counter() - t0)
-    return traj.certified(per_interval=8, tolerance=CHECK_TOLERANCE)
+    plan, backoffs, state = _backoff_plan(problem, best, seed, options)
+
+    def described(margin: float) -> Trajectory:
+        traj = plan(margin)
+        seconds = time.perf_counter() - t0
+        traj.info = _info(problem, pctom, state["best"], first, again, backoffs, n_ref, seconds)
+        return traj
+
+    traj = certify_with_backoff(
+        described, max_backoffs=max_backoffs, tolerance=tolerance, progress=say
+    )
+    return check_motion_time(traj, max_time)
 
 
 def _info(
@@ -267,35 +316,32 @@ def _info(
     backoffs: list[dict],
     n_ref: int,
     seconds: float,
-) -> dict:
+) -> FtmInfo:
     """The solver's diagnostics (``Trajectory.info``)."""
     p = problem.scale * best.x
     m = problem.motion(best.x)
     runs = first + again + backoffs
-    return {
-        "solver": "ftm",
-        "end_model": problem.spline.end_model,
-        "blend": problem.spline.blend if problem.spline.end_model == "jerk" else None,
-        "start_times": [r["time"] for r in first],
-        "restart_times": [r["time"] for r in again],
-        "starts": first,
-        "restarts": again,
-        "knots": [
-            (float(s), float(v)) for s, v in zip(problem.spline.knots_s, p[1:-1], strict=True)
-        ],
-        "x": best.x.tolist(),
-        "end_slopes": (float(p[0]), float(p[-1])),
-        "normalizers": problem.scale.tolist(),
-        "grid": int(problem.s.size - 1),
-        "reference_grid": n_ref,
-        "pctom_time": pctom.motion_time,
-        "evaluations": problem.evaluations,  # motions computed, every run and search
-        "iterations": sum(r["iterations"] for r in runs),
-        "margin": problem.margin,
-        "backoffs": len(backoffs),
-        "backoff_runs": backoffs,
-        "ftm_status": best.status,
-        "sdd_start": float(m.sdd[0]),
-        "end_jump": float(m.end_jump),
-        "solve_seconds": seconds,
-    }
+    return FtmInfo(
+        end_model=problem.spline.end_model,
+        blend=problem.spline.blend if problem.spline.end_model == "jerk" else None,
+        start_times=[r["time"] for r in first],
+        restart_times=[r["time"] for r in again],
+        starts=first,
+        restarts=again,
+        knots=[(float(s), float(v)) for s, v in zip(problem.spline.knots_s, p[1:-1], strict=True)],
+        x=best.x.tolist(),
+        end_slopes=(float(p[0]), float(p[-1])),
+        normalizers=problem.scale.tolist(),
+        intervals=int(problem.s.size - 1),
+        reference_intervals=n_ref,
+        pctom_time=pctom.motion_time,
+        evaluations=problem.evaluations,  # motions computed, every run and search
+        iterations=sum(r["iterations"] for r in runs),
+        margin=problem.margin,
+        backoffs=len(backoffs),
+        backoff_runs=list(backoffs),
+        ftm_status=best.status,
+        sdd_start=float(m.sdd[0]),
+        end_jump=float(m.end_jump),
+        solve_seconds=seconds,
+    )
