@@ -91,7 +91,7 @@ def main() -> None:
     for robot, name in CASES:
         dyn = PathDynamics(load_robot(robot), load_path(name))
         limits = load_limits(robot).torque_only()
-        t_full, traj = median_ms(lambda: solve_pctom(dyn, limits, N), args.runs)  # noqa: B023
+        t_full, traj = median_ms(lambda: solve_pctom(dyn, limits, intervals=N), args.runs)  # noqa: B023
         co = dyn.evaluate(np.linspace(0.0, 1.0, N + 1))
         t_eval, _ = median_ms(lambda: dyn.evaluate(co.s), args.runs)  # noqa: B023
         t_plan, _ = median_ms(lambda: plan_pctom(dyn, co, limits), args.runs)  # noqa: B023

@@ -67,7 +67,9 @@ def test_trajectory_is_the_spline(line_medium):
         assert np.interp(s, traj.s, traj.sd) == pytest.approx(sd, rel=1e-9)
     # x is the knots divided by the PCTOM's sd there (3.6)
     ref = normalizers(
-        solve_pctom(traj.dynamics, traj.limits.torque_only(), 100), np.array(LINE_KNOTS), 0.01
+        solve_pctom(traj.dynamics, traj.limits.torque_only(), intervals=100),
+        np.array(LINE_KNOTS),
+        0.01,
     )
     assert np.allclose(np.array(info.x)[1:-1] * ref[1:-1], [v for _, v in info.knots])
     assert traj.sd[0] == 0 and traj.sd[-1] == 0 and np.all(traj.sd[1:-1] > 0)
@@ -94,7 +96,7 @@ def test_no_feasible_spline_is_infeasible(pd_line):
 
 
 def test_pctom_without_switching_points_is_an_error(pd_line):
-    pctom = solve_pctom(pd_line, load_limits("scorbot", "medium").torque_only(), 100)
+    pctom = solve_pctom(pd_line, load_limits("scorbot", "medium").torque_only(), intervals=100)
     assert len(choose_knots(pctom, "pctom+midpoints")) == 3  # one switch plus two midpoints
     bare = replace(pctom, info=replace(pctom.info, switching_points=[]))
     with pytest.raises(PlanningError, match="switching point") as err:

@@ -23,13 +23,13 @@ def dyn():
 
 @pytest.fixture(scope="module")
 def traj(dyn):
-    return {p: solve_pctom(d, load_limits(d.robot.name), 1000) for p, d in dyn.items()}
+    return {p: solve_pctom(d, load_limits(d.robot.name), intervals=1000) for p, d in dyn.items()}
 
 
 @pytest.fixture(scope="module")
 def parabolic_250(dyn):
     """The thesis's own grid for the elbow, ds = 0.004 (REFERENCE.md section 7)."""
-    return solve_pctom(dyn["parabolic"], load_limits("elbow"), 250)
+    return solve_pctom(dyn["parabolic"], load_limits("elbow"), intervals=250)
 
 
 @pytest.mark.parametrize("path", list(CASES))
@@ -145,7 +145,7 @@ def test_time_converges_first_order(dyn):
     """The two-ended torque rows are a restriction of order ds: the time must fall with the
     grid and each halving of ds must roughly halve the change (first order)."""
     times = [
-        solve_pctom(dyn["parabolic"], load_limits("elbow"), n).motion_time
+        solve_pctom(dyn["parabolic"], load_limits("elbow"), intervals=n).motion_time
         for n in (250, 500, 1000, 2000)
     ]
     steps = -np.diff(times)
@@ -157,7 +157,7 @@ def test_time_converges_first_order(dyn):
 
 
 def test_coarse_grid_backs_off_the_limits(dyn):
-    tr = solve_pctom(dyn["parabolic"], load_limits("elbow"), 50)
+    tr = solve_pctom(dyn["parabolic"], load_limits("elbow"), intervals=50)
     assert tr.info.margin > 0 and tr.check_result.max_torque_ratio <= 1.001
 
 
@@ -165,7 +165,7 @@ def test_coarse_grid_backs_off_the_limits(dyn):
 def test_gravity_beyond_the_limits_is_infeasible(dyn, torque, where):
     d = dyn["parabolic"]
     with pytest.raises(PlanningError) as err:
-        solve_pctom(d, Limits.symmetric(torque), 200)
+        solve_pctom(d, Limits.symmetric(torque), intervals=200)
     assert err.value.status == Status.INFEASIBLE and "s = " in err.value.message
     s = err.value.info["s"]
     assert (s == 0.0) if where == "start" else (0.0 < s < 1.0)

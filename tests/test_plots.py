@@ -25,6 +25,7 @@ if importlib.util.find_spec("spctom_casadi") is None:  # running from a source c
 from spctom_casadi import load_limits  # noqa: E402
 from spctom_casadi.analysis import plots  # noqa: E402
 from spctom_casadi.analysis.simulate import simulate_tracking  # noqa: E402
+from spctom_casadi.solvers.ftm.method import FtmInfo
 from spctom_casadi.solvers.pctom import solve_pctom  # noqa: E402
 from spctom_casadi.solvers.quintic import solve_quintic  # noqa: E402
 
@@ -106,7 +107,7 @@ def test_phase_plane_draws_vlc_smvlc_trajectories_and_switching_points(pctom, qu
 
 
 def test_phase_plane_knots_and_options(quintic):
-    with_knots = replace(quintic, info={"knots": [(0.25, 0.2), (0.75, 0.2)]})
+    with_knots = replace(quintic, info=FtmInfo(end_model="jerk", knots=[(0.25, 0.2), (0.75, 0.2)]))
     ax = plots.phase_plane(with_knots).axes[0]
     (kn,) = lines(ax, "knots")
     np.testing.assert_array_equal(kn.get_xdata(), [0.25, 0.75])

@@ -32,8 +32,8 @@ The price of the two-ended rows is a first-order (O(ds)) conservative error in t
 The result (a :class:`Trajectory`, sdd = u_i per step, sddd = 0, t from
 dt_i = 2 ds / (sd_i + sd_{i+1}), the exact step time for constant sdd) carries its
 diagnostics in ``info``, a :class:`PctomInfo`. The independent check against toppra's
-TOPPRA with the same two-ended discretization, on the same coefficients, gives the same motion times to 1e-5 s
-(benchmarks/bench_pctom.py).
+TOPPRA with the same two-ended discretization, on the same coefficients, gives the same
+motion times to 1e-5 s (benchmarks/bench_pctom.py).
 """
 
 from __future__ import annotations
