@@ -122,14 +122,12 @@ def curves_figure(all_curves: list[LimitCurves]) -> Figure:
 
 def sdd_interval(co, sd: np.ndarray, lim, kind: str) -> tuple[np.ndarray, np.ndarray]:
     """Admissible sdd at (s, sd) pairs: 'torque' (2.45-2.46), 'jerk' (2.53-2.54) or 'both'
-    (2.58). The jerk interval is the Fourier-Motzkin elimination of sddd from (2.48) in
-    :mod:`spctom_casadi.problem.curves` (its private helper: curves has no public call for it)."""
+    (2.58). The jerk interval is the Fourier-Motzkin elimination of sddd from (2.48),
+    :func:`spctom_casadi.problem.curves.jerk_sdd_bounds` (the constraint rows themselves)."""
     t_lo, t_hi = curves.sdd_bounds(co, sd, lim)
     if kind == "torque":
         return t_lo, t_hi
-    s2 = sd[:, None]
-    rows = (co.a, co.b * s2, co.c * s2**3 + co.d * s2, lim.jerk_min, lim.jerk_max)
-    j_lo, j_hi = curves._rows_z(*rows)
+    j_lo, j_hi = curves.jerk_sdd_bounds(co, sd, lim)
     if kind == "jerk":
         return j_lo, j_hi
     return np.maximum(j_lo, t_lo), np.minimum(j_hi, t_hi)

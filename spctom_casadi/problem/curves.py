@@ -132,6 +132,16 @@ def vlc_rows(rows: Rows) -> np.ndarray:
     return np.where(x_lo <= x_hi, np.sqrt(np.maximum(x_hi, 0.0)), np.nan)
 
 
+def jerk_sdd_bounds(co: Coefficients, sd, limits: Limits) -> tuple[np.ndarray, np.ndarray]:
+    """The sdd interval (2.53-2.54) in which some sddd meets every third-order row (torque
+    rate (2.48), friction terms included, and joint jerk) at each (s, sd): the exact
+    elimination of sddd; lo > hi where none does."""
+    sd = np.broadcast_to(np.asarray(sd, float), co.s.shape)[:, None]
+    rows = third_order(co, limits)
+    a, b, c, d, e, f = rows.coeffs
+    return rows_z(a, b * sd + e, c * sd**3 + d * sd + f * sd**2, rows.lo, rows.hi)
+
+
 def jerk_feasible(co: Coefficients, sd, limits: Limits, with_torque: bool = True) -> np.ndarray:
     """True where some (sdd, sddd) meets the jerk rows (2.48) at (s, sd), exactly.
 
@@ -139,10 +149,8 @@ def jerk_feasible(co: Coefficients, sd, limits: Limits, with_torque: bool = True
     """
     if not limits.has_rates:
         raise ValueError("jerk_feasible needs jerk (torque-rate or joint-jerk) limits")
+    lo, hi = jerk_sdd_bounds(co, sd, limits)
     sd = np.broadcast_to(np.asarray(sd, float), co.s.shape)[:, None]
-    rows = third_order(co, limits)
-    a, b, c, d, e, f = rows.coeffs
-    lo, hi = rows_z(a, b * sd + e, c * sd**3 + d * sd + f * sd**2, rows.lo, rows.hi)
     if with_torque:
         t_lo, t_hi = sdd_bounds(co, sd[:, 0], limits)
         lo, hi = np.maximum(lo, t_lo), np.minimum(hi, t_hi)
