@@ -30,7 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from spctom_casadi.problem import curves
-from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.problem.limits import KIND, Limits, limit_ratio
 from spctom_casadi.trajectory import Trajectory
 
 DPI = 150
@@ -40,7 +40,8 @@ JOINT_COLORS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02"
 CURVE_COLORS = ("#ff7f00", "#01665e", "#f781bf", "#999999")  # SMVLCs, one per jerk set
 LIMIT = {"ls": "--", "lw": 1.1}
 RATE_CLIP = 3.0  # PCTOM rate axes: +-3x the largest jerk limit of the other trajectories
-UNITS = {"torque": "N m", "jerk": "N m/s"}
+PLOT_KIND = {"torque": "torque", "jerk": "torque_rate"}  # the panels' names of limit kinds
+UNITS = {name: KIND[kind].units for name, kind in PLOT_KIND.items()}
 S_AXIS, T_AXIS = "path parameter s [-]", "time t [s]"
 SWITCH = {"marker": "o", "ls": "none", "mfc": "white", "mew": 1.6, "ms": 7}  # PCTOM switches
 KNOT = {"marker": "s", "ls": "none", "mec": "black", "ms": 6}  # FTM knots
@@ -102,13 +103,14 @@ def _fmt(lo: np.ndarray, hi: np.ndarray, unit: str) -> str:
 
 
 def _bounds(lim: Limits, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    return getattr(lim, f"{kind}_min"), getattr(lim, f"{kind}_max")
+    return KIND[PLOT_KIND.get(kind, kind)].bounds(lim)
 
 
 def limits_text(lim: Limits) -> str:
-    """E.g. "'medium': torque ±140/140/50 N m, jerk ±500/500/100 N m/s"."""
-    text = f"'{lim.name}': torque {_fmt(*_bounds(lim, 'torque'), 'N m')}"
-    return text + (f", jerk {_fmt(*_bounds(lim, 'jerk'), 'N m/s')}" if lim.has_jerk else "")
+    """E.g. "'medium': torque ±140/140/50 N m, jerk ±500/500/100 N m/s" (every kind the
+    limits bound, limits.KINDS)."""
+    parts = [f"{k.label} {_fmt(*k.bounds(lim), k.units)}" for k in lim.kinds]
+    return f"'{lim.name}': " + ", ".join(parts)
 
 
 def _case(trajs: Sequence[Trajectory]) -> str:

@@ -21,7 +21,7 @@ from spctom_casadi.model.kinematics import DHRow, ElbowIK, dh_forward
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Friction, Robot
 from spctom_casadi.model.urdf import load_urdf
-from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.limits import JOINT_KINDS, Limits
 
 KINDS = ("robots", "paths", "limits")
 
@@ -163,7 +163,7 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
 
     Without ``set_name`` the torque limits alone are returned (what the PCTOM uses). The
     optional top-level keys ``velocity``, ``acceleration`` and ``joint_jerk`` (per joint,
-    symmetric) apply to every set.
+    symmetric; the ``file_key`` of each joint kind in limits.KINDS) apply to every set.
     """
     f = _File("limits", robot_or_path)
     torque = np.asarray(f.get("torque"), float)
@@ -173,12 +173,10 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
     if set_name is not None and set_name not in sets:
         raise ModelFileError(f"{src}: no limit set {set_name!r}; sets: {', '.join(sets)}")
     joint = {
-        k: None if f.get(key, default=None) is None else np.asarray(f.get(key), float)
-        for k, key in (
-            ("velocity_max", "velocity"),
-            ("acceleration_max", "acceleration"),
-            ("joint_jerk_max", "joint_jerk"),
-        )
+        k.fields[0]: None
+        if f.get(k.file_key, default=None) is None
+        else np.asarray(f.get(k.file_key), float)
+        for k in JOINT_KINDS
     }
     try:
         if set_name is None:

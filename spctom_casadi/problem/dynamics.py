@@ -13,7 +13,7 @@ through one mapped Function (:meth:`PathDynamics.evaluate`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import casadi as ca
 import numpy as np
@@ -51,6 +51,10 @@ class Coefficients:
         for name in ("Fc", "Fv", "dFv"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros_like(self.A))
+
+    def slice(self, index) -> Coefficients:
+        """The same quantities at the grid points ``index`` (a slice or an index array)."""
+        return Coefficients(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
     def torque(self, sd, sdd) -> np.ndarray:
         """T = A sdd + B sd^2 + Cg (2.37) (+ Fc + Fv sd, friction when planned with it)."""

@@ -64,7 +64,7 @@ from spctom_casadi.problem.limits import Limits, limit_ratio
 from spctom_casadi.trajectory import Trajectory
 
 END_MODELS = ("linear", "jerk")
-JOINT_LIMITS = ("velocity_max", "acceleration_max", "joint_jerk_max")  # not handled here
+HANDLED = ("torque", "torque_rate")  # the kinds of A-11..A-14; any other is refused
 
 
 def _hermite(u: np.ndarray, h: np.ndarray, derivative: int = 0) -> np.ndarray:
@@ -366,10 +366,11 @@ class SplineProblem:
         limits.check_robot(dynamics.n)
         if not limits.has_jerk:
             raise ValueError("the spline SPCTOM needs jerk limits (use the PCTOM for torque only)")
-        if any(getattr(limits, k, None) is not None for k in JOINT_LIMITS):
+        other = [k.name for k in limits.kinds if k.name not in HANDLED]
+        if other:
             raise ValueError(
                 "the spline SPCTOM bounds torques and torque rates only (A-11..A-14)"
-                "; use solve_ipopt for joint velocity/acceleration/jerk limits"
+                f"; use solve_ipopt for {', '.join(other)} limits"
             )
         s = np.linspace(0.0, 1.0, int(grid) + 1) if np.isscalar(grid) else np.asarray(grid, float)
         if s.size < 4 or s[0] != 0 or s[-1] != 1 or np.any(np.diff(s) <= 0):
@@ -381,9 +382,7 @@ class SplineProblem:
         self._basis[[0, -1]] = 0.0  # rest at both ends, exactly
         self._slope = spline.basis(s, 1) * self.scale if cancel_mode else None
         co = dynamics.evaluate(s)  # once: the grid is fixed, the coefficients do not depend on x
-        fields = co.__dataclass_fields__
-        self._start = type(co)(**{f: getattr(co, f)[:-1] for f in fields})
-        self._end = type(co)(**{f: getattr(co, f)[1:] for f in fields})
+        self._start, self._end = co.slice(slice(None, -1)), co.slice(slice(1, None))
         self.evaluations = 0
         self._key, self._motion, self._hint = None, None, None
 
