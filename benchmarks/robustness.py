@@ -1,6 +1,6 @@
 """A robustness suite in the spirit of toppra's: named problems x solvers, each result either
-certified (re-checked here on a resampling four times denser than the solver's own) or a
-clear failure status; never a silent violation.
+certified (re-checked here on a resampling four times denser than the solver's own, by the
+certificate and by an independent route) or a clear failure status; never a silent violation.
 
 Problems: the thesis cases at tight and loose limits, random smooth joint-space paths on
 the three robots (elbow, SCORBOT, the UR5-like URDF of the tests), a near-singular pass by
@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi import solvers
+from spctom_casadi.analysis import recheck
 from spctom_casadi.errors import PlanningError
 from spctom_casadi.model.files import load_limits, load_path, load_robot
 from spctom_casadi.model.joint_path import waypoint_path
@@ -129,7 +130,9 @@ def _solve(method: str, dyn: PathDynamics, limits: Limits, quick: bool):
 
 
 def run_one(problem: Problem, method: str, quick: bool = False) -> Outcome:
-    """Solve, then re-check independently on a 4x denser resampling than the solvers use."""
+    """Solve, then re-check on a 4x denser resampling than the solvers use, by the certificate
+    and by an independent route (inverse dynamics on q(t), rates by differences in time:
+    :mod:`spctom_casadi.analysis.recheck`); the worst ratio is the larger of the two."""
     t0 = time.perf_counter()
     try:
         dyn, limits = problem.build()
@@ -140,8 +143,10 @@ def run_one(problem: Problem, method: str, quick: bool = False) -> Outcome:
             problem.name, method, str(status), None, None, time.perf_counter() - t0, str(err)[:120]
         )
     seconds = time.perf_counter() - t0
-    check = traj.check(per_interval=32)
-    return Outcome(problem.name, method, str(traj.status), traj.motion_time, check.worst, seconds)
+    dense = traj.check(per_interval=32).worst
+    independent = max(r for r in recheck.worst_ratios(traj, per_interval=32).values() if r)
+    worst = max(dense, independent)
+    return Outcome(problem.name, method, str(traj.status), traj.motion_time, worst, seconds)
 
 
 METHODS = ("pctom", "ipopt", "quintic")  # the FTM's ~40 s multi-start is left out

@@ -1,12 +1,11 @@
 """The certificate (Trajectory.check / certified, limit_ratio) against independent
 computations, and trajectories with known defects, each of which must be refused.
 
-Independent route: the joint path q(s) only (the IK positions), q(t) along each interval's own
-cubic s(tau), joint velocity, acceleration and jerk by central finite differences in time,
-torques by the robot's inverse dynamics M qdd + C(qd, qd) + G (B-1), torque rates by the
-chain rule through that function (CasADi AD of the robot's inverse dynamics, fed the
-differenced qd, qdd, qddd). No path coefficient (A, B, Cg, a, b, c, d, q',
-q'', q''') is used.
+Independent route (:mod:`spctom_casadi.analysis.recheck`): the joint path q(s) only (the IK
+positions), q(t) along each interval's own cubic s(tau), joint velocity, acceleration and jerk
+by central differences in time (Richardson-extrapolated), torques by the robot's inverse
+dynamics M qdd + C(qd, qd) + G (B-1), torque rates by the chain rule through that function.
+No path coefficient (A, B, Cg, a, b, c, d and the derivatives of q(s)) is used.
 
 Defective trajectories are built from two families whose joins are exact by construction:
 constant sdd per interval, x = sd^2 linear in s, dt = 2 ds / (sd_i + sd_i+1) (the PCTOM's own
@@ -20,11 +19,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import casadi as ca
 import numpy as np
 import pytest
 
 import spctom_casadi as sc
+from spctom_casadi.analysis import recheck
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.limits import KIND, Limits, limit_ratio
 from spctom_casadi.solvers.pctom import solve_pctom
@@ -33,11 +32,6 @@ from spctom_casadi.trajectory import DENSE_PER_INTERVAL, TOLERANCE, Trajectory
 
 FRACTIONS = np.linspace(0.0, 1.0, DENSE_PER_INTERVAL + 1)  # the check's samples per interval
 KINDS_TESTED = ("torque", "torque_rate", "joint_velocity", "joint_acceleration", "joint_jerk")
-# Step of the central differences in time [s]: the third difference's round-off grows like
-# 1e-16 / eps^3; with Richardson extrapolation the truncation error is O(eps^4). At 1e-3 s
-# both stay below 1e-5 relative on these motions; the designed violations are 0.5 %, 500 x
-# larger.
-EPS = 1e-3
 EXCESS = 1.005  # the designed ratio of the one violating sample: beyond 1 + TOLERANCE
 
 
@@ -46,71 +40,9 @@ def dyn():
     return sc.PathDynamics(sc.load_robot("elbow"), sc.load_path("parabolic"))
 
 
-def cubic(traj: Trajectory, i: int, tau):
-    """s(tau) of interval i's own cubic, extended past its ends (for one-sided differences)."""
-    return traj.s[i] + traj.sd[i] * tau + traj.sdd[i] * tau**2 / 2 + traj.sddd[i] * tau**3 / 6
-
-
-_JOINT_PATH = {}
-
-
-def joint_path(dyn):
-    """s -> q(s) (the IK positions only), defined a little beyond [0, 1] too, so that the
-    differences at the ends of the path stay central."""
-    if id(dyn) not in _JOINT_PATH:
-        s = ca.SX.sym("s")
-        f = ca.Function("q", [s], [dyn.function(s)[0]])
-        _JOINT_PATH[id(dyn)] = lambda x: np.asarray(f.map(np.size(x))(np.ravel(x))).T
-    return _JOINT_PATH[id(dyn)]
-
-
-_ID = {}
-
-
-def inverse_dynamics(robot):
-    """(q, qd, qdd, qddd) -> (torque, its time derivative): the robot's inverse dynamics
-    (B-1) and its chain rule by CasADi's AD of that function, no path coefficient involved."""
-    if id(robot) not in _ID:
-        q, qd, qdd, qddd = (ca.SX.sym(k, robot.n) for k in ("q", "qd", "qdd", "qddd"))
-        tau = robot.inverse_dynamics(q, qd, qdd)
-        x, xd = ca.vertcat(q, qd, qdd), ca.vertcat(qd, qdd, qddd)
-        _ID[id(robot)] = ca.Function("id", [q, qd, qdd, qddd], [tau, ca.jtimes(tau, x, xd)])
-    return _ID[id(robot)]
-
-
-def _differences(q: np.ndarray, e: int) -> tuple[np.ndarray, ...]:
-    """Central differences of q (rows at offsets -4..4 EPS) with the step e EPS."""
-    c = 4  # the row of offset 0
-    d1 = (q[c + e] - q[c - e]) / (2 * e * EPS)
-    d2 = (q[c + e] - 2 * q[c] + q[c - e]) / (e * EPS) ** 2
-    d3 = (q[c + 2 * e] - 2 * q[c + e] + 2 * q[c - e] - q[c - 2 * e]) / (2 * (e * EPS) ** 3)
-    return d1, d2, d3
-
-
-def independent(traj: Trajectory, i: int, tau: float) -> dict[str, np.ndarray]:
-    """Every limited quantity at time t_i + tau, from q(s(t)) and the inverse dynamics only.
-
-    The differences with steps EPS and 2 EPS are combined by Richardson extrapolation
-    ((4 D(EPS) - D(2 EPS)) / 3), which removes their EPS^2 error term."""
-    q = joint_path(traj.dynamics)(cubic(traj, i, tau + np.arange(-4, 5) * EPS))  # (9, n)
-    fine, coarse = _differences(q, 1), _differences(q, 2)
-    d1, d2, d3 = ((4 * f - c) / 3 for f, c in zip(fine, coarse, strict=True))
-    torque, rate = inverse_dynamics(traj.dynamics.robot)(q[4], d1, d2, d3)
-    return {
-        "torque": np.asarray(torque).ravel(),
-        "torque_rate": np.asarray(rate).ravel(),
-        "joint_velocity": d1,
-        "joint_acceleration": d2,
-        "joint_jerk": d3,
-    }
-
-
 def sampled(traj: Trajectory, kind: str) -> np.ndarray:
     """The independent values at the dense check's samples, in its order: (N * 9, n)."""
-    h = np.diff(traj.t)
-    return np.array(
-        [independent(traj, i, f * h[i])[kind] for i in range(h.size) for f in FRACTIONS]
-    )
+    return recheck.dense_quantities(traj)[kind]
 
 
 def x_family(dyn, x_inner: np.ndarray, s: np.ndarray | None = None) -> Trajectory:
@@ -256,7 +188,7 @@ def quintic(dyn):
 @pytest.mark.parametrize("kind", KINDS_TESTED)
 def test_check_ratios_agree_with_the_independent_values(quintic, kind):
     """The worst ratio of every kind and where it is, against the inverse dynamics and finite
-    differences on the same samples (agreement to 5e-5: the differences' error, see EPS)."""
+    differences on the same samples (to 5e-5: the differences' error is below 1e-5)."""
     c = quintic.check()
     values = sampled(quintic, kind)
     r = limit_ratio(values, *KIND[kind].bounds(quintic.limits))
