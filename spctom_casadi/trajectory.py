@@ -9,9 +9,13 @@ the exact solution of the triple integrator with a constant pseudo-jerk (A-8..A-
 the value at the *start* of each interval. Everything else (q, qd, qdd, torques, torque rates)
 is derived from s(t) through the exact path coefficients of :class:`PathDynamics`.
 
-Certification: :meth:`Trajectory.check` resamples densely (every interval at ``per_interval``
-interior points, both one-sided limits at the nodes) and reports the worst torque and jerk
-ratios; solvers call it before returning, so no result leaves a solver unchecked.
+Certification: :meth:`Trajectory.check` resamples densely (every interval at
+:data:`DENSE_PER_INTERVAL` + 1 points from its start to its end, so both one-sided limits at
+every node) and reports the worst ratio of every limited quantity and where it is, and it
+checks that the pieces are a motion (:meth:`Trajectory.motion_defects`: joins, rest at both
+ends, sd >= 0, an increasing time grid). Every solver ends with :meth:`Trajectory.certified`
+(through :func:`spctom_casadi.solvers.certify.certify_with_backoff`), so no result leaves a
+solver unchecked.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import KINDS, Limits, limit_ratio
 
-DENSE_PER_INTERVAL = 8  # interior points per interval of the dense check (ends included too)
+DENSE_PER_INTERVAL = 8  # dense check: intervals split in 8, so 9 samples from start to end
 TOLERANCE = 1e-3  # the certificate's relative tolerance: ratios <= 1.001, joins to 0.1 %
 SDD_JUMPS = ("none", "ends", "nodes")
 
@@ -212,19 +216,29 @@ class Trajectory:
         - sd >= 0 everywhere (hence s monotone): at the nodes and at each cubic's minimum of
           sd inside its interval.
         """
-        out = []
         if np.any(np.diff(self.t) <= 0):
             return ["the time grid does not increase strictly"]
-        s1, sd1, sdd1 = self.node_ends()
+        ends = self.node_ends()
         scale = {
             "s": 1.0,
             "sd": max(float(np.max(np.abs(self.sd))), 1e-300),
-            "sdd": max(float(np.max(np.abs(np.r_[self.sdd, sdd1]))), 1e-300),
+            "sdd": max(float(np.max(np.abs(np.r_[self.sdd, ends[2]]))), 1e-300),
         }
         free = _sdd_free_nodes(self.sdd_jumps, self.t.size)
-        joins = {"s": s1 - self.s[1:], "sd": sd1 - self.sd[1:]}
-        joins["sdd"] = np.r_[np.where(free[1:-1], 0.0, sdd1[:-1] - self.sdd[1:]), 0.0]
-        for name, gap in joins.items():
+        out = self._join_defects(ends, scale, free, tolerance)
+        out += self._rest_defects(ends[2][-1], scale, free, tolerance)
+        sd_min = float(np.min(self._sd_minima()))
+        if sd_min < -tolerance * scale["sd"]:
+            out.append(f"sd < 0 (down to {sd_min:.3g}): s runs backwards")
+        return out
+
+    def _join_defects(self, ends, scale: dict, free: np.ndarray, tolerance: float) -> list[str]:
+        """The first node where each of s, sd (and sdd where it may not jump) fails to join."""
+        s1, sd1, sdd1 = ends
+        gaps = {"s": s1 - self.s[1:], "sd": sd1 - self.sd[1:]}
+        gaps["sdd"] = np.r_[np.where(free[1:-1], 0.0, sdd1[:-1] - self.sdd[1:]), 0.0]
+        out = []
+        for name, gap in gaps.items():
             bad = np.flatnonzero(np.abs(gap) > tolerance * scale[name])
             if bad.size:
                 i = int(bad[0]) + 1
@@ -232,23 +246,25 @@ class Trajectory:
                     f"the pieces do not join at node {i} (t = {self.t[i]:.6g} s): {name} "
                     f"jumps by {gap[i - 1]:.3g}"
                 )
-        ends = {
-            "s at the start": self.s[0] - 0.0,
-            "sd at the start": self.sd[0] / scale["sd"],
-            "s at the end": self.s[-1] - 1.0,
-            "sd at the end": self.sd[-1] / scale["sd"],
+        return out
+
+    def _rest_defects(self, sdd_end: float, scale: dict, free, tolerance: float) -> list[str]:
+        """s from 0 to 1, sd = 0 at both ends, sdd = 0 there unless the method jumps."""
+        off = {  # (value, where it must be, scale)
+            "s at the start": (self.s[0], 0.0, 1.0),
+            "sd at the start": (self.sd[0], 0.0, scale["sd"]),
+            "s at the end": (self.s[-1], 1.0, 1.0),
+            "sd at the end": (self.sd[-1], 0.0, scale["sd"]),
         }
         if not free[0]:
-            ends["sdd at the start"] = self.sdd[0] / scale["sdd"]
+            off["sdd at the start"] = (self.sdd[0], 0.0, scale["sdd"])
         if not free[-1]:
-            ends["sdd at the end"] = sdd1[-1] / scale["sdd"]
-        out += [
-            f"{k} is not at rest ({v:.3g} of scale)" for k, v in ends.items() if abs(v) > tolerance
+            off["sdd at the end"] = (sdd_end, 0.0, scale["sdd"])
+        return [
+            f"not from rest at s = 0 to rest at s = 1: {k} is {v:.6g}, not {want:g}"
+            for k, (v, want, unit) in off.items()
+            if abs(v - want) > tolerance * unit
         ]
-        sd_min = float(np.min(self._sd_minima()))
-        if sd_min < -tolerance * scale["sd"]:
-            out.append(f"sd < 0 (down to {sd_min:.3g}): s runs backwards")
-        return out
 
     def _sd_minima(self) -> np.ndarray:
         """Per interval, the smallest sd of its cubic (a quadratic in tau) on [0, h]."""
