@@ -13,8 +13,8 @@ def solve(method: str, dynamics, limits, **options):
     (a callable taking a line of text), ``tolerance`` (of the dense check, 1e-3),
     ``max_backoffs`` (re-plans with backed-off limits after a failed check) and ``max_time``
     (a bound on the *motion* time in s, not a wall-clock limit: no motion within it is
-    PlanningError INFEASIBLE); the quintic has no back-off (it stretches in time instead)
-    and no progress lines.
+    PlanningError INFEASIBLE); the quintic has no back-off of its limits (it stretches in
+    time instead), so no ``max_backoffs``.
 
     - ``pctom``: :func:`.pctom.solve_pctom` on the limits without rates (torque, joint
       velocity and acceleration);

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,6 +117,7 @@ def solve_quintic(
     v_max: float | None = None,
     a_max: float | None = None,
     intervals: int = 400,
+    progress: Callable[[str], None] | None = None,
     tolerance: float = TOLERANCE,
     max_time: float | None = None,
     allow_violation: bool = False,
@@ -141,6 +143,8 @@ def solve_quintic(
         raise ValueError("give either duration or v_max/a_max, not both")
     traj = quintic_trajectory(dynamics, limits, float(duration), intervals, info)
     traj.info.solve_seconds = time.perf_counter() - start
+    if progress:
+        progress(f"quintic: t_q = {duration:.4g} s ({info.duration_source})")
     try:
         return check_motion_time(traj.certified(tolerance=tolerance), max_time)
     except PlanningError as err:
@@ -165,6 +169,7 @@ def stretch_to_limits(
     limits: Limits,
     *,
     intervals: int = 400,
+    progress: Callable[[str], None] | None = None,
     tolerance: float = TOLERANCE,
     max_time: float | None = None,
     rtol: float = 1e-4,
@@ -191,6 +196,8 @@ def stretch_to_limits(
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
     bracket = (lo, hi)
+    if progress:
+        progress(f"quintic: the fastest within the limits, t_q in [{lo:.5g}, {hi:.5g}] s")
     for k in range(STRETCHES):
         info = QuinticInfo(duration_source="stretch_to_limits (bisection)", bracket=bracket)
         traj = quintic_trajectory(dynamics, limits, hi, intervals, info)
