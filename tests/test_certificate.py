@@ -357,3 +357,12 @@ def test_a_dip_of_sd_inside_an_interval_is_refused(dyn):
     assert traj.node_ends()[1][1] == pytest.approx(sd1) and sd1 > 0 and sd0 > 0
     defects = traj.motion_defects()
     assert any("sd < 0" in d for d in defects)
+
+
+def test_a_time_grid_changed_after_construction_is_refused(quintic):
+    """The constructor refuses a grid that does not increase; the certificate checks it too
+    (a trajectory edited in place)."""
+    traj = replace(quintic)
+    traj.t = traj.t.copy()
+    traj.t[5] = traj.t[4]
+    refused(traj, "time grid")
