@@ -6,7 +6,7 @@ import csv
 import hashlib
 import json
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, is_dataclass
 from functools import cache
 from pathlib import Path
 
@@ -77,7 +77,9 @@ class StudyContext:
         key = json.dumps([method, path, limits, scale, sorted(kwargs.items())], default=str)
         cache = self.out / "cache" / (hashlib.sha1(key.encode()).hexdigest()[:16] + ".npz")
         if cache.exists():
-            return Trajectory.load(cache, dyn, lim)
+            traj = Trajectory.load(cache, dyn, lim)
+            if is_dataclass(traj.info):  # else written before the typed diagnostics: redo
+                return traj
         self.progress(f"  solving {method} {path} {limits} x{scale:g} {kwargs or ''}")
         try:
             traj = solvers.solve(method, dyn, lim, **kwargs)
