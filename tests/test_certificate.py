@@ -221,14 +221,15 @@ def test_a_pctom_is_certified(dyn):
 # ------------------------------------------------------------------ defects refused
 
 
-@pytest.mark.parametrize("where", ["inside", "start", "end"])
-@pytest.mark.parametrize("kind", KINDS_TESTED)
+# joint velocity is continuous at the nodes (q' sd): it has no one-sided case
+CASES = [(k, w) for k in KINDS_TESTED for w in ("inside", "start", "end")]
+CASES = [(k, w) for k, w in CASES if k != "joint_velocity" or w == "inside"]
+
+
+@pytest.mark.parametrize(("kind", "where"), CASES)
 def test_one_broken_sample_is_refused(dyn, kind, where):
     """Each limited quantity broken by 0.5 % at one sample only: inside an interval, at an
-    interval's start, at its end (the one-sided limit at the next node). A continuous
-    quantity (joint velocity) has equal one-sided values: its node cases are skipped."""
-    if kind == "joint_velocity" and where != "inside":
-        pytest.skip("joint velocity is continuous at the nodes: no one-sided case")
+    interval's start, at its end (the one-sided limit at the next node)."""
     traj, d = designed_defect(dyn, kind, where)
     c = traj.check()
     r = limit_ratio(sampled(traj, kind), *KIND[kind].bounds(traj.limits))
