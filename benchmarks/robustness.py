@@ -1,8 +1,8 @@
 """A robustness suite in the spirit of toppra's: named problems x solvers, each result either
 certified or a clear failure status; never a silent violation. Each plan is re-checked twice:
 by the package's certificate on a resampling four times denser than the solver's own, and
-independently of it (:func:`independent_ratios`): torques by the robot's inverse dynamics on
-the resampled joint trajectory q(t), torque rates by differencing those torques in time.
+independently of it (:mod:`spctom_casadi.analysis.recheck`): joint motion from the path's
+positions only, differenced in time, torques by the robot's inverse dynamics on q(t).
 
 Problems: the thesis cases at tight and loose limits, random smooth joint-space paths on
 the three robots (elbow, SCORBOT, the UR5-like URDF of the tests), a near-singular pass by
@@ -25,13 +25,13 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi import solvers
+from spctom_casadi.analysis import recheck
 from spctom_casadi.errors import PlanningError
 from spctom_casadi.model.files import load_limits, load_path, load_robot
 from spctom_casadi.model.joint_path import waypoint_path
 from spctom_casadi.model.path import Path
 from spctom_casadi.problem.dynamics import PathDynamics
-from spctom_casadi.problem.limits import Limits, limit_ratio
-from spctom_casadi.trajectory import Trajectory
+from spctom_casadi.problem.limits import Limits
 
 UR5 = FsPath(__file__).resolve().parents[1] / "tests" / "data" / "ur5.urdf"  # a checkout tool
 
@@ -52,49 +52,12 @@ class Outcome:
     worst_ratio: float | None
     seconds: float
     message: str = ""
-    independent_ratio: float | None = None  # worst of independent_ratios
+    independent_ratio: float | None = None  # worst of recheck.worst_ratios
 
     @property
     def silent_violation(self) -> bool:
         ratios = (self.worst_ratio, self.independent_ratio)
         return self.status == "success" and any(r is None or r > 1.001 for r in ratios)
-
-
-RESAMPLE_POINTS = 4001  # uniform in t: 0.5 ms apart for a 2 s motion
-
-
-def _inverse_dynamics(robot, points: int) -> ca.Function:
-    """(q, qd, qdd) columns -> M(q) qdd + C(q, qd) qd + G(q) (B-1), the robot's own
-    functions, mapped over ``points`` samples."""
-    q, qd, qdd = (ca.SX.sym(k, robot.n) for k in ("q", "qd", "qdd"))
-    f = ca.Function("id", [q, qd, qdd], [robot.inverse_dynamics(q, qd, qdd)])
-    return f.map(points)
-
-
-def independent_torques(traj: Trajectory, t: np.ndarray) -> np.ndarray:
-    """Torques at times t by the robot's inverse dynamics on the resampled joint trajectory
-    q(t), qd(t), qdd(t) (plus the planned friction, if any): no path coefficient used."""
-    smp = traj.sample(t)
-    dyn = traj.dynamics
-    torque = np.asarray(_inverse_dynamics(dyn.robot, t.size)(smp.q.T, smp.qd.T, smp.qdd.T)).T
-    return torque + dyn.robot.friction.torque(smp.qd) if dyn.plan_friction else torque
-
-
-def independent_ratios(traj: Trajectory, points: int = RESAMPLE_POINTS) -> dict[str, float]:
-    """Worst torque and torque-rate ratios without the path coefficients A, B, Cg, a..d.
-
-    Torques by :func:`independent_torques` uniformly in time, torque rates the central
-    differences of those torques. A difference quotient over [t - h, t + h] is the mean of
-    dT/dt there, so it never exceeds the worst rate (no tolerance is needed for it), and a
-    violation wider than a step shows in it.
-    """
-    t = np.linspace(traj.t[0], traj.t[-1], points)
-    torque, lim = independent_torques(traj, t), traj.limits
-    ratios = {"torque": float(np.max(limit_ratio(torque, lim.torque_min, lim.torque_max)))}
-    if lim.has_jerk:
-        rate = (torque[2:] - torque[:-2]) / (t[2:] - t[:-2])[:, None]
-        ratios["torque_rate"] = float(np.max(limit_ratio(rate, lim.jerk_min, lim.jerk_max)))
-    return ratios
 
 
 def _thesis(path: str, limits: str, scale: float = 1.0):
@@ -164,7 +127,7 @@ def problems(quick: bool = False) -> list[Problem]:
 
 def _solve(method: str, dyn: PathDynamics, limits: Limits, quick: bool):
     options = {
-        "pctom": {"n_grid": 300 if quick else 1000},
+        "pctom": {"intervals": 300 if quick else 1000},
         "ipopt": {"intervals": 60 if quick else 200},
     }.get(method, {})
     return solvers.solve(method, dyn, limits, **options)
@@ -172,7 +135,7 @@ def _solve(method: str, dyn: PathDynamics, limits: Limits, quick: bool):
 
 def run_one(problem: Problem, method: str, quick: bool = False) -> Outcome:
     """Solve, then re-check: the certificate on a 4x denser resampling than the solvers use,
-    and :func:`independent_ratios`."""
+    and the independent route of :mod:`spctom_casadi.analysis.recheck` on the same samples."""
     t0 = time.perf_counter()
     try:
         dyn, limits = problem.build()
@@ -184,7 +147,8 @@ def run_one(problem: Problem, method: str, quick: bool = False) -> Outcome:
         )
     seconds = time.perf_counter() - t0
     check = traj.check(per_interval=32)
-    independent = max(independent_ratios(traj).values())
+    ratios = recheck.worst_ratios(traj, per_interval=32)
+    independent = max(r for r in ratios.values() if r is not None)
     return Outcome(
         problem.name,
         method,

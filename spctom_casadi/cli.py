@@ -161,7 +161,7 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
     """The CLI's options for one solver; every solver returns a certified Trajectory or
     raises PlanningError (:func:`spctom_casadi.solvers.solve`)."""
     options = {
-        "pctom": {"n_grid": 1000 if args.grid is None else args.grid},
+        "pctom": {"intervals": 1000 if args.grid is None else args.grid, "progress": _progress},
         "ipopt": {
             "intervals": args.intervals,
             "refine_tol": args.refine,
@@ -195,7 +195,7 @@ def cmd_solve(args) -> int:
         print(f"no plan: {err}", file=sys.stderr)
         _write_failure(args, dyn, limits, err)
         return EXIT_NO_PLAN
-    traj.info.setdefault("wall_seconds", time.perf_counter() - t0)
+    traj.info.wall_seconds = time.perf_counter() - t0
     print(summary_line(traj))
     _export(traj, args)
     return 0

@@ -7,7 +7,7 @@ import hashlib
 import json
 import sys
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, is_dataclass
 from functools import cache
 from pathlib import Path
 
@@ -109,7 +109,10 @@ class StudyContext:
         if not cache.exists():
             return None
         try:
-            return Trajectory.load(cache, dyn, lim).certified()
+            traj = Trajectory.load(cache, dyn, lim)
+            if is_dataclass(traj.info):
+                return traj.certified()
+            reason = "written before the typed diagnostics"
         except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as err:
             reason = f"unreadable ({type(err).__name__}: {err})"
         except PlanningError as err:

@@ -23,13 +23,13 @@ def dyn():
 
 @pytest.fixture(scope="module")
 def traj(dyn):
-    return {p: solve_pctom(d, load_limits(d.robot.name), 1000) for p, d in dyn.items()}
+    return {p: solve_pctom(d, load_limits(d.robot.name), intervals=1000) for p, d in dyn.items()}
 
 
 @pytest.fixture(scope="module")
 def parabolic_250(dyn):
     """The thesis's own grid for the elbow, ds = 0.004 (docs/method.md#end-slopes)."""
-    return solve_pctom(dyn["parabolic"], load_limits("elbow"), 250)
+    return solve_pctom(dyn["parabolic"], load_limits("elbow"), intervals=250)
 
 
 @pytest.mark.parametrize("path", list(CASES))
@@ -44,7 +44,7 @@ def test_result_is_certified_and_complete(traj, path):
     tr = traj[path]
     assert tr.method == "pctom" and tr.check_result.max_torque_ratio <= 1.001
     assert np.all(tr.sddd == 0) and tr.sd[0] == 0 and tr.sd[-1] == 0
-    assert {"switching_points", "n_grid", "solve_seconds", "vlc"} <= set(tr.info)
+    assert tr.info.switching_points and tr.info.intervals == 1000 and tr.info.vlc.size == 1001
 
 
 @pytest.mark.parametrize("path", list(CASES))
@@ -56,7 +56,7 @@ def test_stays_under_the_vlc(traj, path):
 
 
 def test_switching_points_match_table_4_3(parabolic_250):
-    got = parabolic_250.info["switching_points"]
+    got = parabolic_250.info.switching_points
     assert len(got) == len(TABLE_4_3)
     co = parabolic_250.dynamics.evaluate([p[0] for p in TABLE_4_3 + got])
     vlc = curves.sd_max_T(co, parabolic_250.limits)
@@ -89,7 +89,7 @@ def test_end_slopes_reproduce_the_thesis(traj):
 def test_first_step_of_the_thesis_grid_is_the_end_slope(parabolic_250):
     # the planned first and last steps on the ds = 0.004 grid are on the torque bound at rest
     np.testing.assert_allclose(
-        parabolic_250.info["end_slopes_at_grid"], end_slopes(parabolic_250, 0.004), rtol=1e-9
+        parabolic_250.info.end_slopes_at_grid, end_slopes(parabolic_250, 0.004), rtol=1e-9
     )
 
 
@@ -138,14 +138,14 @@ def test_a_torque_is_saturated_almost_everywhere(traj, path):
         T = co.A[j] * tr.sdd[:, None] + co.B[j] * tr.sd[j, None] ** 2 + co.Cg[j]
         ends.append(limit_ratio(T, L.torque_min, L.torque_max))
     free = np.sum(np.maximum(*ends) < 1 - 1e-6)
-    assert free <= len(tr.info["switching_points"])
+    assert free <= len(tr.info.switching_points)
 
 
 def test_time_converges_first_order(dyn):
     """The two-ended torque rows are a restriction of order ds: the time must fall with the
     grid and each halving of ds must roughly halve the change (first order)."""
     times = [
-        solve_pctom(dyn["parabolic"], load_limits("elbow"), n).motion_time
+        solve_pctom(dyn["parabolic"], load_limits("elbow"), intervals=n).motion_time
         for n in (250, 500, 1000, 2000)
     ]
     steps = -np.diff(times)
@@ -157,15 +157,15 @@ def test_time_converges_first_order(dyn):
 
 
 def test_coarse_grid_backs_off_the_limits(dyn):
-    tr = solve_pctom(dyn["parabolic"], load_limits("elbow"), 50)
-    assert tr.info["margin"] > 0 and tr.check_result.max_torque_ratio <= 1.001
+    tr = solve_pctom(dyn["parabolic"], load_limits("elbow"), intervals=50)
+    assert tr.info.margin > 0 and tr.check_result.max_torque_ratio <= 1.001
 
 
 @pytest.mark.parametrize(("torque", "where"), [([140, 50, 50], "start"), ([140, 70, 50], "inside")])
 def test_gravity_beyond_the_limits_is_infeasible(dyn, torque, where):
     d = dyn["parabolic"]
     with pytest.raises(PlanningError) as err:
-        solve_pctom(d, Limits.symmetric(torque), 200)
+        solve_pctom(d, Limits.symmetric(torque), intervals=200)
     assert err.value.status == Status.INFEASIBLE and "s = " in err.value.message
     s = err.value.info["s"]
     assert (s == 0.0) if where == "start" else (0.0 < s < 1.0)

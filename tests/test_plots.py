@@ -25,6 +25,7 @@ if importlib.util.find_spec("spctom_casadi") is None:  # running from a source c
 from spctom_casadi import load_limits  # noqa: E402
 from spctom_casadi.analysis import plots  # noqa: E402
 from spctom_casadi.analysis.simulate import simulate_tracking  # noqa: E402
+from spctom_casadi.solvers.ftm.method import FtmInfo
 from spctom_casadi.solvers.pctom import solve_pctom  # noqa: E402
 from spctom_casadi.solvers.quintic import solve_quintic  # noqa: E402
 
@@ -46,7 +47,7 @@ def quintic(pd_parabolic, medium):
 
 @pytest.fixture(scope="module")
 def pctom(pd_parabolic, medium):
-    return solve_pctom(pd_parabolic, medium, n_grid=250)  # the thesis's elbow grid, ds = 0.004
+    return solve_pctom(pd_parabolic, medium, intervals=250)  # the thesis's elbow grid, ds = 0.004
 
 
 def lines(ax, gid):
@@ -100,15 +101,13 @@ def test_phase_plane_draws_vlc_smvlc_trajectories_and_switching_points(pctom, qu
     assert np.max(q_line.get_ydata()) == pytest.approx(15 / (8 * QUINTIC_T), rel=1e-4)
     (sw,) = lines(ax, "switching")
     assert len(sw.get_xdata()) == 5  # Table 4.3: five switching points on the parabolic path
-    np.testing.assert_allclose(
-        np.c_[sw.get_xdata(), sw.get_ydata()], pctom.info["switching_points"]
-    )
+    np.testing.assert_allclose(np.c_[sw.get_xdata(), sw.get_ydata()], pctom.info.switching_points)
     assert ax.get_ylim()[1] > np.max(pctom.sd)  # the whole PCTOM is in view
     assert "elbow" in ax.get_title() and "parabolic" in ax.get_title()
 
 
 def test_phase_plane_knots_and_options(quintic):
-    with_knots = replace(quintic, info={"knots": [(0.25, 0.2), (0.75, 0.2)]})
+    with_knots = replace(quintic, info=FtmInfo(end_model="jerk", knots=[(0.25, 0.2), (0.75, 0.2)]))
     ax = plots.phase_plane(with_knots).axes[0]
     (kn,) = lines(ax, "knots")
     np.testing.assert_array_equal(kn.get_xdata(), [0.25, 0.75])

@@ -28,33 +28,31 @@ def test_no_silent_violation(problem):
 
 
 def test_independent_recheck_agrees_and_does_not_share_the_coefficients(monkeypatch):
-    """independent_ratios (inverse dynamics on q(t), rates by time differences) agrees with the
-    certificate on a sound plan, and still sees the torques when the path coefficients A, B,
-    Cg, a..d that the certificate uses are corrupted."""
-    from robustness import independent_ratios, independent_torques
-
+    """recheck (positions q(s(t)) differenced in time, the robot's inverse dynamics) agrees
+    with the certificate on a sound plan, and still sees the torques when the path
+    coefficients that the certificate uses are corrupted."""
     from spctom_casadi import solvers
+    from spctom_casadi.analysis import recheck
 
     p = next(x for x in problems(quick=True) if x.name == "line-medium")
     dyn, limits = p.build()
     traj = solvers.solve("ipopt", dyn, limits, intervals=60)
-    t = np.linspace(0.0, traj.motion_time, 1001)
-    torque = traj.sample(t).torque
-    # the same torques by two routes (2.37 on the coefficients, B-1 on q(t)): rounding only
-    assert np.max(np.abs(independent_torques(traj, t) - torque)) < 1e-9 * np.max(np.abs(torque))
-    sound, ours = traj.check(per_interval=32).ratios, independent_ratios(traj)
-    # the rate is a mean over 2 steps of ~0.2 ms: below the worst by at most the rate's change
-    # over a step (well under 1 % here), above the 32-per-interval samples' worst by at most
-    # what they miss between them (1e-4: the rate is smooth on each of 60 intervals)
-    assert sound["torque_rate"] - 1e-2 < ours["torque_rate"] <= sound["torque_rate"] + 1e-4
+    torque = traj.dense().torque
+    ours = recheck.dense_quantities(traj)["torque"]
+    # the same torques by two routes (2.37 on the coefficients, B-1 on differenced q(t)):
+    # recheck's stated accuracy is 1e-5 of each quantity's scale
+    assert np.max(np.abs(ours - torque)) < 1e-5 * np.max(np.abs(torque))
+    sound, independent = traj.check().ratios, recheck.worst_ratios(traj)
+    assert independent["torque_rate"] == pytest.approx(sound["torque_rate"], abs=1e-5)
     evaluate = type(dyn).evaluate
 
     def halved(self, s):  # the certificate's coefficients, wrong by a factor 2
         co = evaluate(self, s)
-        for k in ("A", "B", "Cg", "a", "b", "c", "d"):
+        for k in ("A", "B", "Cg", "a", "b", "c", "d", "dq", "ddq", "dddq"):
             setattr(co, k, 0.5 * getattr(co, k))
         return co
 
     monkeypatch.setattr(type(dyn), "evaluate", halved)
-    assert traj.check(per_interval=32).ratios["torque"] < 0.6 * sound["torque"]  # fooled ...
-    assert np.max(np.abs(independent_torques(traj, t) - torque)) < 1e-9 * np.max(np.abs(torque))
+    assert traj.check().ratios["torque"] < 0.6 * sound["torque"]  # fooled ...
+    # ... the independent route is not: it never calls evaluate
+    assert recheck.worst_ratios(traj)["torque"] == pytest.approx(independent["torque"], rel=1e-12)

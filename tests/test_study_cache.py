@@ -19,7 +19,7 @@ from spctom_casadi.studies import common  # noqa: E402
 from spctom_casadi.trajectory import Trajectory  # noqa: E402
 
 ARGS = ("pctom", "parabolic", None)  # the torque-only PCTOM: 0.1 s on a 200-interval grid
-OPTIONS = {"n_grid": 200}
+OPTIONS = {"intervals": 200}
 
 
 @pytest.fixture

@@ -31,7 +31,7 @@ from matplotlib.figure import Figure
 
 from spctom_casadi.atomic import atomic_write
 from spctom_casadi.problem import curves
-from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.problem.limits import KIND, Limits, limit_ratio
 from spctom_casadi.trajectory import Trajectory
 
 DPI = 150
@@ -41,7 +41,8 @@ JOINT_COLORS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02"
 CURVE_COLORS = ("#ff7f00", "#01665e", "#f781bf", "#999999")  # SMVLCs, one per jerk set
 LIMIT = {"ls": "--", "lw": 1.1}
 RATE_CLIP = 3.0  # PCTOM rate axes: +-3x the largest jerk limit of the other trajectories
-UNITS = {"torque": "N m", "jerk": "N m/s"}
+PLOT_KIND = {"torque": "torque", "jerk": "torque_rate"}  # the panels' names of limit kinds
+UNITS = {name: KIND[kind].units for name, kind in PLOT_KIND.items()}
 S_AXIS, T_AXIS = "path parameter s [-]", "time t [s]"
 SWITCH = {"marker": "o", "ls": "none", "mfc": "white", "mew": 1.6, "ms": 7}  # PCTOM switches
 KNOT = {"marker": "s", "ls": "none", "mec": "black", "ms": 6}  # FTM knots
@@ -105,13 +106,14 @@ def _fmt(lo: np.ndarray, hi: np.ndarray, unit: str) -> str:
 
 
 def _bounds(lim: Limits, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    return getattr(lim, f"{kind}_min"), getattr(lim, f"{kind}_max")
+    return KIND[PLOT_KIND.get(kind, kind)].bounds(lim)
 
 
 def limits_text(lim: Limits) -> str:
-    """E.g. "'medium': torque ±140/140/50 N m, jerk ±500/500/100 N m/s"."""
-    text = f"'{lim.name}': torque {_fmt(*_bounds(lim, 'torque'), 'N m')}"
-    return text + (f", jerk {_fmt(*_bounds(lim, 'jerk'), 'N m/s')}" if lim.has_jerk else "")
+    """E.g. "'medium': torque ±140/140/50 N m, jerk ±500/500/100 N m/s" (every kind the
+    limits bound, limits.KINDS)."""
+    parts = [f"{k.label} {_fmt(*k.bounds(lim), k.units)}" for k in lim.kinds]
+    return f"'{lim.name}': " + ", ".join(parts)
 
 
 def _case(trajs: Sequence[Trajectory]) -> str:
@@ -190,7 +192,7 @@ def phase_plane(
 
     Draws the VLC (2.47) of every distinct torque-limit set of ``trajs``, the SMVLC (2.57) of
     each set in ``smvlc_limits``, each trajectory's sd(s) from ``traj.dense()``, its PCTOM
-    switching points (``info["switching_points"]``) and its FTM knots (``info["knots"]``, or
+    switching points (``PctomInfo.switching_points``) and its FTM knots (``FtmInfo.knots``, or
     the (s, sd) list given as ``knots``; ``knots=False`` hides them), the curves on ``grid``
     equally spaced s. The sd axis is cut (:func:`_phase_top`) where the VLC shoots up (an
     actuator that barely bounds sd: the circular path's VLC reaches ~34 1/s).
@@ -242,12 +244,12 @@ def _phase_top(fastest: float, drawn: list[np.ndarray]) -> float:
 
 def _phase_points(ax: Axes, tr: Trajectory, color, switching: bool, knots) -> None:
     """Markers for the PCTOM switching points and the FTM knots of one trajectory."""
-    sw = tr.info.get("switching_points") if switching else None
+    sw = getattr(tr.info, "switching_points", None) if switching else None
     if sw:
         p = np.asarray(sw, float)
         label = f"{tr.method} switching points ({len(p)})"
         ax.plot(p[:, 0], p[:, 1], mec=color, gid="switching", label=label, **SWITCH)
-    kn = tr.info.get("knots") if knots is None else (knots if knots is not False else None)
+    kn = getattr(tr.info, "knots", None) if knots is None else (knots or None)
     if kn is not None and len(kn):
         p = np.asarray(kn, float)
         label = f"{tr.method} knots ({len(p)})"

@@ -22,7 +22,7 @@ from spctom_casadi.model.kinematics import DHRow, ElbowIK, dh_forward
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Friction, Robot
 from spctom_casadi.model.urdf import load_urdf
-from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.limits import JOINT_KINDS, Limits
 
 KINDS = ("robots", "paths", "limits")
 NONE = "none"  # the explicit "no limit" of an optional limit (TOML has no null)
@@ -310,7 +310,7 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
 
     Without ``set_name`` the torque limits alone are returned (what the PCTOM uses). The
     optional top-level keys ``velocity``, ``acceleration`` and ``joint_jerk`` (per joint,
-    symmetric) apply to every set.
+    symmetric; the ``file_key`` of each joint kind in limits.KINDS) apply to every set.
     """
     f = _File("limits", robot_or_path)
     _refuse_other_kind(f, "limits", ("joints", "dynamics", "position"))
@@ -321,12 +321,8 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
     if set_name is not None and set_name not in sets:
         raise ModelFileError(f"{src}: no limit set {set_name!r}; sets: {', '.join(sets)}")
     joint = {
-        k: f.optional_numbers(key, f.get(key, default=None))
-        for k, key in (
-            ("velocity_max", "velocity"),
-            ("acceleration_max", "acceleration"),
-            ("joint_jerk_max", "joint_jerk"),
-        )
+        k.fields[0]: f.optional_numbers(k.file_key, f.get(k.file_key, default=None))
+        for k in JOINT_KINDS
     }
     jmin, jerk = (None, None) if set_name is None else _jerk_set(f, sets, set_name)
     try:
