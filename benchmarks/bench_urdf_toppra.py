@@ -116,7 +116,7 @@ def main() -> None:
     robot = load_urdf(URDF)
     dyn = PathDynamics(robot, joint_path())
     print(f"load_urdf + PathDynamics: {time.perf_counter() - t0:.2f} s")
-    limits, N = robot.limits.torque_only(), args.grid  # toppra: torque only
+    limits, N = robot.limits.planning_limits().torque_only(), args.grid  # toppra: torque only
     t_ours, traj = median_s(lambda: solve_pctom(dyn, limits, N), args.runs)
     T_ours = traj.motion_time
     co = dyn.evaluate(np.linspace(0.0, 1.0, N + 1))

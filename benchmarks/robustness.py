@@ -78,7 +78,7 @@ def _random_joint_path(robot_name: str, seed: int, spread: float = 0.6):
         waypoints = np.asarray(nominal) + spread * rng.standard_normal((4, robot.n))
         path = waypoint_path(f"random-{robot_name}-{seed}", waypoints)
         if robot_name == "ur5":
-            torque = robot.limits.torque_max
+            torque = robot.limits.effort
         else:
             torque = load_limits(robot_name).torque_max
         return PathDynamics(robot, path), Limits.symmetric(torque, 10 * torque, name="10x")

@@ -154,7 +154,7 @@ def test_load_robot_hook_and_limits():
     np.testing.assert_array_equal(lim.torque_max, [60.0, 25.0])
     np.testing.assert_array_equal(lim.torque_min, [-60.0, -25.0])
     assert not lim.has_jerk
-    np.testing.assert_array_equal(rob.limits.torque_max, lim.torque_max)
+    np.testing.assert_array_equal(rob.limits.planning_limits().torque_max, lim.torque_max)
 
 
 # --- the UR5: DH kinematics, RNEA dynamics ---------------------------------------------------
@@ -301,9 +301,10 @@ def _merge_by_hand(root):
 
 def test_fixed_joint_merging(tmp_path):
     fixed = _variant(tmp_path, UR5, _add_payload("fixed"), "fixed.urdf")
-    with pytest.raises(URDFError, match="branches"):  # leaves tool0 and payload on wrist_3
-        parse_urdf(fixed)
-    rob_fixed = load_urdf(fixed, tip_link="tool0")
+    # leaves tool0 and payload hang off wrist_3 by fixed joints: the same dynamics either way,
+    # so no tip is needed and tool0 (the ROS-Industrial flange name) is taken
+    assert parse_urdf(fixed).tip == "tool0"
+    rob_fixed = load_urdf(fixed)
     rob_hand = load_urdf(_variant(tmp_path, UR5, _merge_by_hand, "hand.urdf"))
     rob_rev = load_urdf(
         _variant(tmp_path, UR5, _add_payload("revolute"), "rev.urdf"), tip_link="payload"
@@ -320,6 +321,74 @@ def test_fixed_joint_merging(tmp_path):
             np.testing.assert_allclose(other_G, G, rtol=0, atol=TIGHT * np.abs(G).max())
         assert np.abs(G - _num(ur5.G(q))).max() > 0.1  # the 0.9 kg payload does show
         np.testing.assert_allclose(_num(rob_fixed.position(q)), _num(ur5.position(q)), atol=TIGHT)
+
+
+EE_XYZ, EE_RPY = np.array([0.01, 0.02, 0.03]), (0.0, 0.0, 0.4)
+
+
+def _add_ee_link(root):
+    """A second fixed leaf on wrist_3 beside tool0, as ee_link in example-robot-data's UR5."""
+    root.append(ET.fromstring('<link name="ee_link"/>'))
+    root.append(
+        ET.fromstring(
+            '<joint name="ee_fixed_joint" type="fixed"><parent link="wrist_3_link"/>'
+            f'<child link="ee_link"/><origin xyz="{_vec(EE_XYZ)}" rpy="{_vec(EE_RPY)}"/></joint>'
+        )
+    )
+
+
+def _pose(xyz, rpy) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = _rpy(*rpy), xyz
+    return T
+
+
+def test_fixed_only_branches_need_no_tip(tmp_path, ur5):
+    path = _variant(tmp_path, UR5, _add_ee_link, "ee.urdf")
+    auto, ee = load_urdf(path), load_robot(str(path), tip_link="ee_link")
+    assert auto.description.endswith("-> tool0") and ee.description.endswith("-> ee_link")
+    # wrist_3 -> tool0 in ur5.urdf: flange rpy (0, -pi/2, -pi/2), then tool0 (pi/2, 0, pi/2)
+    w3_tool0 = _pose(0, (0, -np.pi / 2, -np.pi / 2)) @ _pose(0, (np.pi / 2, 0, np.pi / 2))
+    w3_ee = _pose(EE_XYZ, EE_RPY)
+    for q in np.random.default_rng(3).uniform(-np.pi, np.pi, (3, 6)):
+        for rob in (auto, ee):  # ee_link is massless: the dynamics are the plain UR5's
+            np.testing.assert_allclose(_num(rob.M(q)), _num(ur5.M(q)), rtol=0, atol=TIGHT)
+        np.testing.assert_allclose(_num(auto.pose(q)), _num(ur5.pose(q)), atol=TIGHT)
+        expected = _num(ur5.pose(q)) @ np.linalg.inv(w3_tool0) @ w3_ee
+        np.testing.assert_allclose(_num(ee.pose(q)), expected, atol=TIGHT)
+        np.testing.assert_allclose(_num(ee.position(q)), expected[:3, 3], atol=TIGHT)
+
+
+def test_equivalent_leaves_without_tool0_warn(tmp_path):
+    def rename(root):
+        _add_ee_link(root)
+        _link(root, "tool0").set("name", "tcp")
+        _joint(root, "flange-tool0").find("child").set("link", "tcp")
+
+    path = _variant(tmp_path, UR5, rename, "tcp.urdf")
+    with pytest.warns(URDFWarning, match="tip link 'tcp' chosen; ee_link"):
+        rob = load_urdf(path)  # tcp comes first in the file
+    assert rob.description.endswith("-> tcp")
+
+
+def test_joint_limits_from_urdf(ur5, tmp_path):
+    lim = ur5.limits  # the <limit> tags of tests/data/ur5.urdf
+    assert lim.names == tuple(ur5.joint_names)
+    two_pi = 6.283185307179586
+    np.testing.assert_array_equal(lim.lower, [-two_pi, -two_pi, -np.pi, -two_pi, -two_pi, -two_pi])
+    np.testing.assert_array_equal(lim.upper, -lim.lower)
+    np.testing.assert_array_equal(lim.effort, [150, 150, 150, 28, 28, 28])
+    np.testing.assert_array_equal(lim.velocity, [3.15, 3.15, 3.15, 3.2, 3.2, 3.2])
+    plan = lim.planning_limits()
+    np.testing.assert_array_equal(plan.torque_max, lim.effort)
+    np.testing.assert_array_equal(plan.velocity_max, lim.velocity)
+
+    def continuous(root):
+        _joint(root, "wrist_3_joint").set("type", "continuous")
+
+    cont = load_urdf(_variant(tmp_path, UR5, continuous, "cont.urdf")).limits
+    assert cont.lower[5] == -np.inf and cont.upper[5] == np.inf  # URDF: no position limits
+    assert cont.upper[4] == two_pi
 
 
 def test_default_axis_is_x(tmp_path):
@@ -459,7 +528,9 @@ def test_ur5_path_dynamics(ur5_dynamics, ur5):
 
 @pytest.fixture(scope="module")
 def ur5_pctom(ur5_dynamics, ur5):
-    return solve_pctom(ur5_dynamics, ur5.limits.torque_only(), n_grid=1000)  # URDF efforts
+    return solve_pctom(
+        ur5_dynamics, ur5.limits.planning_limits().torque_only(), n_grid=1000
+    )  # URDF efforts
 
 
 def test_ur5_pctom_certified(ur5_pctom):
@@ -470,7 +541,7 @@ def test_ur5_pctom_certified(ur5_pctom):
 
 
 def test_ur5_ipopt_with_jerk_certified(ur5_dynamics, ur5, ur5_pctom):
-    torque = ur5.limits.torque_max
+    torque = ur5.limits.effort
     limits = Limits.symmetric(torque, 10.0 * torque)  # jerk: 10 x torque per second
     traj = solve_ipopt(ur5_dynamics, limits)
     chk = traj.check_result  # from certified(), run inside solve_ipopt

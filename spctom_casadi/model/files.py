@@ -17,6 +17,7 @@ import numpy as np
 
 from spctom_casadi.errors import ModelFileError
 from spctom_casadi.model.expressions import ExpressionError, parse_expression
+from spctom_casadi.model.joint_limits import JointLimits
 from spctom_casadi.model.kinematics import DHRow, ElbowIK, dh_forward
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Friction, Robot
@@ -82,10 +83,16 @@ def builtin_names(kind: str) -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def load_robot(name_or_path: str | FsPath) -> Robot:
-    """A robot from a built-in name ('elbow', 'scorbot'), a TOML file or a URDF file."""
+def load_robot(name_or_path: str | FsPath, tip_link: str | None = None) -> Robot:
+    """A robot from a built-in name ('elbow', 'scorbot'), a TOML file or a URDF file.
+
+    ``tip_link``: the URDF link that is the tool (default: see
+    :mod:`spctom_casadi.model.urdf`); a TOML robot's tool is its DH chain's end.
+    """
     if FsPath(name_or_path).suffix == ".urdf":
-        return load_urdf(name_or_path)
+        return load_urdf(name_or_path, tip_link=tip_link)
+    if tip_link is not None:
+        raise ModelFileError(f"{name_or_path}: tip_link is for URDF robots only")
     f = _File("robots", name_or_path)
     joints = list(f.get("joints"))
     n = len(joints)
@@ -114,9 +121,31 @@ def load_robot(name_or_path: str | FsPath) -> Robot:
         friction=None
         if fric is None
         else Friction(np.asarray(fric["coulomb"], float), np.asarray(fric["viscous"], float)),
+        limits=_position_limits(f, joints),
         description=f.get("description", default=""),
         source=str(f.path),
     )
+
+
+def _position_limits(f: _File, joints: list[str]) -> JointLimits | None:
+    """``[limits] position = [[lower, upper], ...]`` per joint, optional."""
+    rows = f.get("limits", "position", default=None)
+    if rows is None:
+        return None
+    where = f"{f.path}, line {f.line_of('position')}: [limits] position"
+    try:
+        pairs = np.asarray(rows, float)
+    except (TypeError, ValueError) as err:
+        raise ModelFileError(f"{where}: expected [[lower, upper], ...] numbers") from err
+    if pairs.shape != (len(joints), 2):
+        raise ModelFileError(
+            f"{where}: needs one [lower, upper] pair per joint ({len(joints)}), got shape "
+            f"{pairs.shape}"
+        )
+    try:
+        return JointLimits.create(joints, lower=pairs[:, 0], upper=pairs[:, 1], source=where)
+    except ValueError as err:
+        raise ModelFileError(str(err)) from err
 
 
 def _check_mass_matrix(M: ca.Function, n: int, path: FsPath) -> None:
@@ -194,3 +223,91 @@ def load_limits(robot_or_path: str | FsPath, set_name: str | None = None) -> Lim
 
 def limit_set_names(robot_or_path: str | FsPath) -> list[str]:
     return list(_File("limits", robot_or_path).get("jerk", default={}))
+
+
+# --- limits files keyed by joint name (issue 14) ---------------------------------------------
+
+JOINT_LIMIT_KEYS = {  # key: (Limits field it sets, the model's default or None)
+    "torque": ("torque", "effort"),
+    "torque_rate": ("jerk", None),
+    "velocity": ("velocity", "velocity"),
+    "acceleration": ("acceleration", None),
+    "jerk": ("joint_jerk", None),
+}
+
+
+def load_joint_limits(path: str | FsPath, robot: Robot) -> Limits:
+    """Planning limits from a TOML file keyed by the robot's joint names (docs/own_robot.md).
+
+    ``[joints.NAME]`` tables (and an optional ``[default]`` table for every joint) give
+    ``torque`` [N m], ``torque_rate`` [N m/s], ``velocity`` [rad/s], ``acceleration``
+    [rad/s^2] and ``jerk`` [rad/s^3], all symmetric (|x| <= value). A missing ``torque`` or
+    ``velocity`` is the model's (a URDF's effort and velocity, ``robot.limits``); the others
+    have no default: give them for every joint or for none. An unknown joint name or key is
+    an error naming the file and the line.
+    """
+    f = _File("limits", path)
+    unknown_top = set(f.data) - {"name", "description", "default", "joints"}
+    if unknown_top:
+        raise ModelFileError(f"{f.path}: unknown key {sorted(unknown_top)[0]!r}")
+    default = _joint_limit_table(f, f.get("default", default={}), "[default]")
+    tables = f.get("joints", default={})
+    names = list(robot.joint_names)
+    unknown = [j for j in tables if j not in names]
+    if unknown:
+        raise ModelFileError(
+            f"{f.path}, line {f.line_of(unknown[0])}: no joint {unknown[0]!r} in robot "
+            f"{robot.name!r} (joints: {', '.join(names)})"
+        )
+    per_joint = [
+        {**default, **_joint_limit_table(f, tables.get(j, {}), f"[joints.{j}]")} for j in names
+    ]
+    values = {key: _joint_limit_column(f, key, per_joint, robot) for key in JOINT_LIMIT_KEYS}
+    if values["torque"] is None:
+        raise ModelFileError(f"{f.path}: torque limits are needed for every joint")
+    try:
+        return Limits.symmetric(
+            values["torque"],
+            values["torque_rate"],
+            name=f.get("name", default=f.path.stem),
+            source=str(f.path),
+        ).with_joint_limits(values["velocity"], values["acceleration"], values["jerk"])
+    except ValueError as err:
+        raise ModelFileError(str(err)) from err
+
+
+def _joint_limit_table(f: _File, table, where: str) -> dict:
+    if not isinstance(table, dict):
+        raise ModelFileError(f"{f.path}: {where} must be a table")
+    bad = [k for k in table if k not in JOINT_LIMIT_KEYS]
+    if bad:
+        raise ModelFileError(
+            f"{f.path}, line {f.line_of(bad[0])}: {where}: unknown key {bad[0]!r} (keys: "
+            f"{', '.join(JOINT_LIMIT_KEYS)})"
+        )
+    for k, v in table.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+            raise ModelFileError(
+                f"{f.path}, line {f.line_of(k)}: {where} {k} must be a positive number, got {v!r}"
+            )
+    return {k: float(v) for k, v in table.items()}
+
+
+def _joint_limit_column(f: _File, key: str, per_joint: list[dict], robot: Robot):
+    """One limit for every joint: the file's, else the model's default, else all absent."""
+    model = JOINT_LIMIT_KEYS[key][1]
+    fallback = (
+        getattr(robot.limits, model) if model and robot.limits is not None else [np.nan] * robot.n
+    )
+    column = [d.get(key, fb) for d, fb in zip(per_joint, fallback, strict=True)]
+    given = [np.isfinite(v) and v > 0 for v in column]
+    if not any(given) and not any(key in d for d in per_joint):
+        return None
+    if not all(given):
+        j = robot.joint_names[given.index(False)]
+        source = "" if model is None else f" and {robot.source} gives no {model} limit"
+        raise ModelFileError(
+            f"{f.path}: joint {j!r} has no {key} limit (the file gives it for other joints"
+            f"{source}): give it for every joint, or in [default]"
+        )
+    return np.asarray(column, float)

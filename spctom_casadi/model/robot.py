@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from spctom_casadi.model.joint_limits import JointLimits
 from spctom_casadi.model.kinematics import ElbowIK
 
 Expr = ca.SX
@@ -37,10 +38,13 @@ class Robot:
 
     ``mass_matrix`` and ``gravity`` map a CasADi SX joint vector to SX expressions, so a robot
     can be written in Python (``Robot("mine", 2, lambda q: ..., lambda q: ...)``) or loaded
-    from a data file (:mod:`spctom_casadi.model.files`). ``ik(r, branch, root)`` returns the
-    joint vector for a Cartesian point; ``root`` lets a path supply the smooth signed root at
-    a workspace-boundary touch (see :mod:`spctom_casadi.model.branches`); ``elbow``, when given, is
-    the closed-form geometry behind ``ik``, which lets a path cross the reach boundary.
+    from a data file (:mod:`spctom_casadi.model.files`). ``fk(q)`` is the tool point and
+    ``fk_pose(q)``, when given, the tool frame as a 4x4 homogeneous matrix (pose paths need it).
+    Inverse kinematics: ``elbow``, the closed-form elbow geometry (which lets a path cross the
+    reach boundary, :mod:`spctom_casadi.model.branches`), or ``ik(r, branch)``, any other
+    closed form; :meth:`inverse_kinematics` uses whichever is given. ``limits``: what the
+    model says of its joints' effort, velocity and position limits
+    (:class:`~spctom_casadi.model.joint_limits.JointLimits`; a URDF's ``<limit>`` tags).
     """
 
     name: str
@@ -54,6 +58,8 @@ class Robot:
     branches: Sequence[str] = ("up", "down")
     default_branch: str = "up"
     friction: Friction | None = None
+    limits: JointLimits | None = None
+    fk_pose: Callable[[Expr], Expr] | None = None
     description: str = ""
     source: str = "<python>"
     q: Expr = field(init=False, repr=False)
@@ -76,8 +82,14 @@ class Robot:
         self.Cuv_fun = ca.Function("Cuv", [self.q, u, v], [cuv])
         self.M_fun = ca.Function("M", [self.q], [self._M])
         self.fk_fun = None if self.fk is None else ca.Function("fk", [self.q], [self.fk(self.q)])
-        if self.elbow is not None and self.ik is None:
-            self.ik = self.elbow.solve
+        self.pose_fun = (
+            None if self.fk_pose is None else ca.Function("pose", [self.q], [self.fk_pose(self.q)])
+        )
+        if self.limits is not None and self.limits.n != self.n:
+            raise ValueError(
+                f"{self.source}: robot {self.name!r} has {self.n} joints, its limits "
+                f"{self.limits.n}"
+            )
         self.G_fun = ca.Function("G", [self.q], [self._G])
 
     def M(self, q):
@@ -89,6 +101,24 @@ class Robot:
         if self.fk_fun is None:
             raise ValueError(f"robot {self.name!r} has no forward kinematics")
         return self.fk_fun(q)
+
+    def pose(self, q):
+        """Tool frame (4x4 homogeneous) by forward kinematics."""
+        if self.pose_fun is None:
+            raise ValueError(f"robot {self.name!r} has no tool frame (fk_pose)")
+        return self.pose_fun(q)
+
+    @property
+    def has_ik(self) -> bool:
+        return self.elbow is not None or self.ik is not None
+
+    def inverse_kinematics(self, r, branch: str, root=None):
+        """Joints for the tool point r on IK ``branch`` (``root``: the elbow's signed root)."""
+        if self.elbow is not None:
+            return self.elbow.solve(r, branch, root)
+        if self.ik is None:
+            raise ValueError(f"robot {self.name!r} has no closed-form inverse kinematics")
+        return self.ik(r, branch)
 
     def G(self, q):
         """Gravity torques at q."""

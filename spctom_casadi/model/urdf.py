@@ -21,17 +21,23 @@ What is read and decided:
   without ``<axis>`` turns about (1, 0, 0), the URDF default; origin xyz/rpy (rpy = fixed-axis
   roll about x, pitch about y, yaw about z) of joints and of inertials.
 - the chain runs from ``base_link`` (default: the tree's root) to ``tip_link`` (default: the
-  one leaf whose moving joints include every other leaf's; a branching tree needs
-  ``tip_link``). Gravity is given in the base link's frame. Anything above the base is the
+  leaf whose moving joints include every other leaf's; a branching tree needs ``tip_link``).
+  Leaves that hang off the same last moving link by fixed joints only (the UR5's ``ee_link``
+  and ``tool0``) give the same dynamics whichever is the tip: then ``tool0`` is taken if it is
+  one of them (the ROS-Industrial name of the tool flange), else the first in the file, with
+  a URDFWarning naming the others when their frames differ; ``tip_link`` picks any of them.
+  Gravity is given in the base link's frame. Anything above the base is the
   world; subtrees off the chain are rigid bodies carried by their chain link, held at zero
   joint position (a warning names any moving joint so held, e.g. gripper fingers).
 - rejected (URDFError naming the file and the joint): mimic, floating and planar joints on the
   chain, unknown joint types, a tree that branches without ``tip_link``, a missing file.
 - a moving link without ``<inertial>`` is massless, as the URDF spec says, with a warning; if
   M(q) is then singular, loading fails naming the joints.
-- limits: ``<limit effort>`` gives the torque limits +-effort and ``<limit velocity>`` the
-  joint velocity limits (:func:`urdf_limits`, and ``robot.limits``); URDF has no torque-rate
-  limits.
+- limits: ``<limit effort velocity lower upper>`` of the chain joints become
+  ``robot.limits`` (:class:`~spctom_casadi.model.joint_limits.JointLimits`; continuous joints
+  have no position limits); :func:`urdf_limits` makes the planning limits from them: torque
+  +-effort and joint velocity. URDF has no torque-rate limits: give them in a joint-name
+  limits file (:func:`spctom_casadi.model.files.load_joint_limits`).
 """
 
 from __future__ import annotations
@@ -46,6 +52,7 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi.errors import ModelFileError
+from spctom_casadi.model.joint_limits import JointLimits
 from spctom_casadi.model.robot import Robot
 from spctom_casadi.problem.limits import Limits
 
@@ -105,6 +112,8 @@ class ChainJoint:
     body: Body
     effort: float | None
     velocity: float | None
+    lower: float | None = None
+    upper: float | None = None
 
 
 @dataclass(frozen=True)
@@ -130,6 +139,8 @@ class _Joint:
     effort: float | None
     velocity: float | None
     mimic: bool
+    lower: float | None
+    upper: float | None
 
 
 def _floats(text: str | None, count: int, where: str, default: tuple) -> np.ndarray:
@@ -201,11 +212,25 @@ def _joint(el, src: str) -> _Joint:
     norm = np.linalg.norm(axis)
     if kind in MOVING and norm < 1e-12:
         raise URDFError(f"{where}: zero axis")
-    effort, velocity = (_scalar(limit, k, f"{where} limit") for k in ("effort", "velocity"))
+    effort, velocity, lower, upper = (
+        _scalar(limit, k, f"{where} limit") for k in ("effort", "velocity", "lower", "upper")
+    )
+    if kind == "continuous":  # the URDF spec: a continuous joint has no position limits
+        lower = upper = None
     origin, mimic = _origin(el.find("origin"), where), el.find("mimic") is not None
     axis = axis / max(norm, 1e-300)
     return _Joint(
-        name, kind, parent.get("link"), child.get("link"), origin, axis, effort, velocity, mimic
+        name,
+        kind,
+        parent.get("link"),
+        child.get("link"),
+        origin,
+        axis,
+        effort,
+        velocity,
+        mimic,
+        lower,
+        upper,
     )
 
 
@@ -228,22 +253,43 @@ def _read(path: str | FsPath):
 
 
 def _auto_tip(base: str, children: dict, src: str) -> str:
-    """The leaf whose moving joints include every other leaf's (else the tree branches)."""
-    leaves, stack = {}, [(base, frozenset())]
+    """The leaf whose moving joints include every other leaf's (else the tree branches).
+
+    Leaves with the same moving joints hang off the last moving link by fixed joints only:
+    the dynamics do not depend on which is the tip (the module docstring says which is taken).
+    """
+    leaves, frames, stack = {}, {}, [(base, frozenset(), np.eye(4))]
     while stack:
-        link, moving = stack.pop()
+        link, moving, T = stack.pop()
         if not children[link]:
-            leaves[link] = moving
-        for j in children[link]:
-            stack.append((j.child, moving | ({j.name} if j.kind != "fixed" else set())))
+            leaves[link], frames[link] = moving, T
+        for j in reversed(children[link]):  # popped in file order
+            if j.kind == "fixed":  # frames: in the segment of the last moving joint
+                stack.append((j.child, moving, T @ j.origin))
+            else:
+                stack.append((j.child, moving | {j.name}, np.eye(4)))
     longest = max(len(m) for m in leaves.values())
     best = [leaf for leaf, m in leaves.items() if len(m) == longest]
-    if len(best) == 1 and all(m <= leaves[best[0]] for m in leaves.values()):
-        return best[0]
+    if len({leaves[b] for b in best}) == 1 and all(m <= leaves[best[0]] for m in leaves.values()):
+        return _pick_tip(best, frames, src)
     raise URDFError(
         f"{src}: the tree below {base!r} branches (leaves "
         f"{', '.join(sorted(leaves))}): choose the tool with tip_link=..."
     )
+
+
+def _pick_tip(candidates: list[str], frames: dict, src: str) -> str:
+    """``tool0`` if among the equivalent leaves, else the first in the file (warned)."""
+    if "tool0" in candidates:
+        return "tool0"
+    tip = candidates[0]
+    others = [c for c in candidates[1:] if not np.allclose(frames[c], frames[tip], atol=1e-12)]
+    if others:
+        _warn(
+            f"{src}: tip link {tip!r} chosen; {', '.join(others)} hang off the same link "
+            "with other frames (same dynamics): give tip_link=... to use one of them"
+        )
+    return tip
 
 
 def _chain_path(base: str, tip: str, by_child: dict, links: dict, src: str) -> list[_Joint]:
@@ -324,7 +370,17 @@ def parse_urdf(
         base_link, {j.name for j in path_joints}, children, links, src
     )
     chain = tuple(
-        ChainJoint(j.name, j.kind, origins[j.name], j.axis, bodies[j.name], j.effort, j.velocity)
+        ChainJoint(
+            j.name,
+            j.kind,
+            origins[j.name],
+            j.axis,
+            bodies[j.name],
+            j.effort,
+            j.velocity,
+            j.lower,
+            j.upper,
+        )
         for j in moving
     )
     return Chain(src, name, base_link, tip, chain, frames[tip][1])
@@ -365,7 +421,7 @@ def chain_kinematics(chain: Chain, q: ca.SX):
 
 
 def chain_dynamics(chain: Chain, q: ca.SX, gravity=(0.0, 0.0, -9.81)):
-    """(M(q), G(q), tool point) of the chain in SX: the sums of the module docstring."""
+    """(M(q), G(q), tool frame 4x4) of the chain in SX: the sums of the module docstring."""
     n, g = len(chain.joints), ca.DM(np.asarray(gravity, float))
     frames = chain_kinematics(chain, q)
     M, G = ca.SX.zeros(n, n), ca.SX.zeros(n)
@@ -388,7 +444,8 @@ def chain_dynamics(chain: Chain, q: ca.SX, gravity=(0.0, 0.0, -9.81)):
         G -= body.mass * ca.mtimes(Jv.T, g)
     R, p, _ = frames[-1]
     tool = p + ca.mtimes(R, ca.DM(chain.tip_frame[:3, 3]))
-    return M, G, tool
+    R_tool = ca.mtimes(R, ca.DM(chain.tip_frame[:3, :3]))
+    return M, G, ca.vertcat(ca.horzcat(R_tool, tool), ca.DM([[0, 0, 0, 1]]))
 
 
 def _check_inertia(M: ca.Function, chain: Chain) -> None:
@@ -405,6 +462,19 @@ def _check_inertia(M: ca.Function, chain: Chain) -> None:
             )
 
 
+def joint_limits(chain: Chain) -> JointLimits:
+    """The chain joints' ``<limit effort velocity lower upper>`` (absent: NaN / +-inf)."""
+    js = chain.joints
+    return JointLimits.create(
+        [j.name for j in js],
+        effort=[j.effort for j in js],
+        velocity=[j.velocity for j in js],
+        lower=[j.lower for j in js],
+        upper=[j.upper for j in js],
+        source=chain.source,
+    )
+
+
 def urdf_limits(
     path: str | FsPath,
     base_link: str | None = None,
@@ -414,16 +484,10 @@ def urdf_limits(
     """Torque limits +-effort from the chain joints' ``<limit effort=...>``, and joint
     velocity limits from ``velocity=...`` when every joint gives one (no jerk limits)."""
     chain = chain or parse_urdf(path, base_link, tip_link)
-    for j in chain.joints:
-        if j.effort is None or j.effort <= 0:
-            raise URDFError(f"{chain.source}: joint {j.name!r} has no positive <limit effort=...>")
-    limits = Limits.symmetric(
-        [j.effort for j in chain.joints], name="urdf effort", source=chain.source
-    )
-    velocity = [getattr(j, "velocity", None) for j in chain.joints]
-    if all(v is not None and v > 0 for v in velocity):
-        limits = limits.with_joint_limits(velocity=velocity)
-    return limits
+    try:
+        return joint_limits(chain).planning_limits(name="urdf effort")
+    except ValueError as err:
+        raise URDFError(f"{err} (<limit effort=...>)") from err
 
 
 def load_urdf(
@@ -432,29 +496,28 @@ def load_urdf(
     base_link: str | None = None,
     tip_link: str | None = None,
     gravity=(0.0, 0.0, -9.81),
-    torque_limits_from_effort: bool = True,
 ) -> Robot:
     """A :class:`Robot` from a URDF file (the module docstring says what is read).
 
-    With ``torque_limits_from_effort`` the robot carries ``robot.limits``, the
-    :func:`urdf_limits` of its joints (None if a joint gives no effort limit).
+    The robot carries ``robot.limits``, the joints' effort, velocity and position limits
+    (:func:`joint_limits`); ``robot.limits.planning_limits()`` gives the torque and velocity
+    limits to plan with. ``fk`` is the tip link's origin, ``fk_pose`` its frame.
     """
     chain = parse_urdf(path, base_link, tip_link)
     q = ca.SX.sym("q", len(chain.joints))
-    M, G, tool = chain_dynamics(chain, q, gravity)
-    M, G, tool = ca.cse(M), ca.cse(G), ca.cse(tool)
+    M, G, frame = chain_dynamics(chain, q, gravity)
+    M, G, frame = ca.cse(M), ca.cse(G), ca.cse(frame)
+    tool = frame[:3, 3]
     _check_inertia(ca.Function("M", [q], [M]), chain)
-    robot = Robot(
+    return Robot(
         name=chain.name,
         n=len(chain.joints),
         mass_matrix=lambda x: ca.substitute(M, q, x),
         gravity=lambda x: ca.substitute(G, q, x),
         fk=lambda x: ca.substitute(tool, q, x),
+        fk_pose=lambda x: ca.substitute(frame, q, x),
         joint_names=tuple(j.name for j in chain.joints),
+        limits=joint_limits(chain),
         description=f"URDF chain {chain.base} -> {chain.tip}",
         source=chain.source,
     )
-    robot.limits = None
-    if torque_limits_from_effort and all(j.effort and j.effort > 0 for j in chain.joints):
-        robot.limits = urdf_limits(path, chain=chain)
-    return robot

@@ -20,6 +20,7 @@ import numpy as np
 
 from spctom_casadi.errors import PathError
 from spctom_casadi.model.branches import Touch, find_touches, signed_root
+from spctom_casadi.model.joint_limits import POSITION_GRID, check_positions
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
@@ -82,6 +83,11 @@ class PathDynamics:
     with sd > 0 the Coulomb torque is ``coulomb sign(q')`` and the viscous one ``viscous q'
     sd``; the PCTOM and the VLC cannot take the viscous term (it is linear in sd, not in
     sd^2) and say so; the transcription can.
+
+    ``check_position_limits``: q(s) must stay within the robot's joint position limits
+    (``robot.limits``, e.g. a URDF's lower/upper), checked on a dense s grid before anything
+    is planned (:func:`~spctom_casadi.model.joint_limits.check_positions`: PathError naming the
+    joint, the s and the excess); False plans regardless.
     """
 
     def __init__(
@@ -91,6 +97,7 @@ class PathDynamics:
         branch: str | None = None,
         max_joint_rate: float = 1e3,
         plan_friction: bool = False,
+        check_position_limits: bool = True,
     ) -> None:
         self.robot, self.path = robot, path
         self.branch = branch or path.branch or robot.default_branch
@@ -112,6 +119,8 @@ class PathDynamics:
         )
         self._mapped: dict[int, ca.Function] = {}
         self._check_joint_rates(max_joint_rate)
+        if check_position_limits and robot.limits is not None and robot.limits.has_position:
+            self._check_positions()
 
     def _joint_path(self) -> ca.SX:
         if isinstance(self.path, JointPath):
@@ -177,6 +186,12 @@ class PathDynamics:
                 f"(max {np.nanmax(rate[bad]) if np.isfinite(rate[bad]).any() else np.inf:.3g}"
                 f" > {bound:g}): a singular pose?"
             )
+
+    def _check_positions(self) -> None:
+        grid = np.linspace(0.0, 1.0, POSITION_GRID)
+        q = np.asarray(ca.Function("q", [self.s], [self.q_expr]).map(grid.size)(grid)).T
+        where = f"{self.path.source}: path {self.path.name!r} on robot {self.robot.name!r}"
+        check_positions(self.robot.limits, grid, q, where)
 
     def evaluate(self, s_grid) -> Coefficients:
         """Every path quantity on the grid ``s_grid`` by one mapped CasADi call."""
