@@ -141,7 +141,12 @@ def _piecewise(s: ca.SX, knots: np.ndarray, coeffs: np.ndarray) -> ca.SX:
 
 
 def waypoint_path(
-    name: str, waypoints, s_knots=None, degree: int = 5, description: str = ""
+    name: str,
+    waypoints,
+    s_knots=None,
+    degree: int = 5,
+    description: str = "",
+    position_limits=None,
 ) -> PiecewisePath:
     """The natural spline of odd ``degree`` (5 or 7) through joint waypoints (m, n).
 
@@ -153,6 +158,11 @@ def waypoint_path(
     than k waypoints the spline is the interpolating polynomial of degree m - 1 (m = 2: the
     straight line). Knots: ``s_knots`` (strictly increasing from 0 to 1), by default the
     chord length sum |q_i - q_(i-1)| normalized to [0, 1].
+
+    ``position_limits``: a :class:`~spctom_casadi.model.joint_limits.JointLimits` (e.g.
+    ``robot.limits``) or a pair (lower, upper) of n-vectors. Then the path stays inside them
+    or this raises ValueError (a waypoint outside, naming it and the joint): where the natural
+    spline overshoots, :func:`limited_spline` replaces it.
     """
     q = _check_waypoints(name, waypoints)
     if degree not in (5, 7):
@@ -162,13 +172,98 @@ def waypoint_path(
     knots = _chord_knots(name, q) if s_knots is None else _check_knots(name, s_knots, len(q))
     k = (degree + 1) // 2
     data = _natural_derivatives(knots, q, k) if len(q) >= k else _polynomial_data(knots, q, k)
-    return hermite_path(
-        name,
-        knots,
-        data,
-        description or f"natural degree-{degree} spline",
-        info={"method": "waypoints", "degree": degree, "waypoints": len(q)},
+    info = {"method": "waypoints", "degree": degree, "waypoints": len(q)}
+    about = description or f"natural degree-{degree} spline"
+    if position_limits is not None:
+        lower, upper = _position_bounds(name, position_limits, q)
+        coeffs = _interval_coefficients(np.diff(knots), data[:-1], data[1:])
+        if np.any(_overshoot(coeffs, lower, upper) > POSITION_TOL):
+            return limited_spline(name, knots, _septic_data(knots, coeffs), lower, upper, about)
+        info["position_limits"] = "the natural spline is inside"
+    return hermite_path(name, knots, data, about, info=info)
+
+
+POSITION_TOL = 1e-12  # [rad or m]: a waypoint on its limit may exceed it by roundoff only
+
+
+def limited_spline(name: str, knots, data, lower, upper, description: str = ""):
+    """A C^3 septic Hermite spline through the waypoints ``data[:, 0]`` inside [lower, upper].
+
+    ``data`` (m, 4, n): q and its first three s-derivatives at the knots (those of a natural
+    spline: the septic Hermite through them is that spline, interval by interval). Decision
+    (knot-derivative shrinking, not knot insertion, which would add points the user did not
+    ask for): where joint j leaves its limits on an interval, its derivatives 1..3 at both
+    knots of the interval are halved, repeatedly, and after 12 halvings set to 0. With zero
+    derivatives an interval is the degree-7 smoothstep ``q_i + (q_(i+1) - q_i)(35 t^4 - 84
+    t^5 + 70 t^6 - 20 t^7)``, monotone between two waypoints that are inside: so the loop
+    ends, and the intervals where nothing overshoots keep the natural spline's shape. The
+    extremes are found exactly (the real roots of dq/ds on each interval). Cost of the fix:
+    a joint whose derivatives are all zero at a knot pauses there (dq/ds = 0), which the time
+    law takes in its stride while another joint moves (``info`` lists the shrunk knots).
+    """
+    knots, data = np.asarray(knots, float), np.array(data, float)
+    h, factor = np.diff(knots), np.ones((len(knots), data.shape[2]))
+    for _ in range(14):
+        scaled = data.copy()
+        scaled[:, 1:] *= factor[:, None, :]
+        over = _overshoot(_interval_coefficients(h, scaled[:-1], scaled[1:]), lower, upper)
+        bad = over > POSITION_TOL  # (m - 1, n)
+        if not bad.any():
+            shrunk = sorted({int(i) for i in np.argwhere(factor < 1)[:, 0]})
+            info = {"method": "waypoints within position limits", "shrunk_knots": shrunk}
+            return hermite_path(name, knots, scaled, description, info=info)
+        knot_bad = np.zeros(factor.shape, bool)
+        knot_bad[:-1] |= bad
+        knot_bad[1:] |= bad
+        factor[knot_bad] = np.where(factor[knot_bad] > 2.0**-12, factor[knot_bad] / 2, 0.0)
+    raise ValueError(  # unreachable while the waypoints are inside (see the docstring)
+        f"joint path {name!r}: no spline inside the position limits found"
     )
+
+
+def _position_bounds(name: str, limits, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lower, upper = (
+        (limits.lower, limits.upper) if hasattr(limits, "lower") else (limits[0], limits[1])
+    )
+    n = q.shape[1]
+    lower, upper = (np.broadcast_to(np.asarray(b, float), (n,)) for b in (lower, upper))
+    out = np.argwhere((q < lower - POSITION_TOL) | (q > upper + POSITION_TOL))
+    if out.size:
+        i, j = out[0]
+        raise ValueError(
+            f"joint path {name!r}: waypoint {i} is outside the position limits of joint "
+            f"{j + 1}: {q[i, j]:.6g} not in [{lower[j]:.6g}, {upper[j]:.6g}]"
+        )
+    return lower, upper
+
+
+def _overshoot(coeffs: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Largest excess over [lower, upper] per interval and joint (<= 0 inside): exact, from
+    each interval polynomial's values at t = 0, 1 and at the real roots of its derivative."""
+    m1, deg1, n = coeffs.shape
+    out = np.empty((m1, n))
+    for i in range(m1):
+        for j in range(n):
+            c = coeffs[i, :, j]
+            roots = np.polynomial.polynomial.polyroots(np.arange(1, deg1) * c[1:])
+            t = np.concatenate([[0.0, 1.0], roots.real[abs(roots.imag) < 1e-9]])
+            v = np.polynomial.polynomial.polyval(np.clip(t, 0.0, 1.0), c)
+            out[i, j] = max(v.max() - upper[j], lower[j] - v.min())
+    return out
+
+
+def _septic_data(knots: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+    """q and its first three s-derivatives at the knots of a piecewise polynomial
+    (coefficients in t per interval; the last knot from the last interval's end)."""
+    h = np.diff(knots)
+    m1, deg1, n = coeffs.shape
+    data = np.empty((m1 + 1, 4, n))
+    for r in range(4):
+        scale = math.factorial(r) / h[:, None] ** r
+        data[:-1, r] = coeffs[:, r] * scale
+        ends = sum(math.perm(lv, r) * coeffs[-1, lv] for lv in range(r, deg1))
+        data[-1, r] = ends / h[-1] ** r
+    return data
 
 
 def _check_waypoints(name: str, waypoints) -> np.ndarray:
