@@ -30,9 +30,10 @@ from spctom_casadi.model.files import (
     ModelFileError,
     builtin_names,
     limit_set_names,
+    load_joint_limits,
     load_limits,
-    load_path,
     load_robot,
+    load_robot_path,
     path_robot,
 )
 from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
@@ -54,6 +55,12 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
         "--robot", help="built-in robot name or .toml file (default: the robot the path file names)"
     )
     p.add_argument("--branch", help="IK branch, e.g. up or down (default: the path's)")
+    p.add_argument("--tip", help="URDF robots: the tool link (default: the chain's end)")
+    p.add_argument(
+        "--no-position-limits",
+        action="store_true",
+        help="plan even where the path leaves the robot's joint position limits",
+    )
     p.add_argument(
         "--plan-friction",
         action="store_true",
@@ -65,20 +72,37 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
             default="medium",
             help="limit set name: medium, high, low (and j20, j50 for the SCORBOT); default medium",
         )
-        p.add_argument("--limits-file", help="limits .toml file (default: the robot's)")
+        p.add_argument(
+            "--limits-file",
+            help="limits .toml file (default: the robot's; for a URDF robot a file keyed by "
+            "joint name, default: the URDF's effort and velocity limits)",
+        )
 
 
 def _problem(args) -> tuple[PathDynamics, object]:
     robot_name = args.robot or path_robot(args.path) or "elbow"
-    robot = load_robot(robot_name)
+    robot = load_robot(robot_name, tip_link=args.tip)
     dyn = PathDynamics(
-        robot, load_path(args.path), branch=args.branch, plan_friction=args.plan_friction
+        robot,
+        load_robot_path(args.path, robot),
+        branch=args.branch,
+        plan_friction=args.plan_friction,
+        check_position_limits=not args.no_position_limits,
     )
     limits = None
     if hasattr(args, "limits"):
-        limits = load_limits(args.limits_file or robot_name, args.limits)
+        limits = _limits(args, robot, robot_name)
         limits.check_robot(robot.n)
     return dyn, limits
+
+
+def _limits(args, robot, robot_name: str):
+    """A URDF robot's limits: a joint-name limits file, else the URDF's own."""
+    if FsPath(robot_name).suffix == ".urdf":
+        if args.limits_file:
+            return load_joint_limits(args.limits_file, robot)
+        return robot.limits.planning_limits(name="urdf")
+    return load_limits(args.limits_file or robot_name, args.limits)
 
 
 def cmd_models(args) -> int:

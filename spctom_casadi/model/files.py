@@ -311,3 +311,40 @@ def _joint_limit_column(f: _File, key: str, per_joint: list[dict], robot: Robot)
             f"{source}): give it for every joint, or in [default]"
         )
     return np.asarray(column, float)
+
+
+def load_robot_path(name_or_path: str | FsPath, robot: Robot):
+    """The path of a path file for ``robot``: a Path, or a JointPath where the file or the
+    robot needs one (docs/own_robot.md).
+
+    - ``[joints] waypoints = [[...], ...]`` (optional ``degree``, ``within_limits = true``
+      to keep the spline inside ``robot.limits``): :func:`~.joint_path.waypoint_path`;
+    - ``[position]`` for a robot without closed-form IK (a URDF arm): the numerical IK
+      (:func:`~.joint_path.numerical_ik_path`) from ``[ik] q_start = [...]``;
+    - ``[position]`` otherwise: :func:`load_path`.
+    """
+    from spctom_casadi.model.joint_path import numerical_ik_path, waypoint_path
+
+    f = _File("paths", name_or_path)
+    joints = f.get("joints", default=None)
+    if joints is not None:
+        try:
+            return waypoint_path(
+                f.get("name"),
+                joints["waypoints"],
+                degree=joints.get("degree", 5),
+                description=f.get("description", default=""),
+                position_limits=robot.limits if joints.get("within_limits", False) else None,
+            )
+        except (KeyError, ValueError) as err:
+            raise ModelFileError(f"{f.path}: [joints]: {err}") from err
+    path = load_path(name_or_path)
+    if robot.has_ik:
+        return path
+    q_start = f.get("ik", "q_start", default=None)
+    if q_start is None:
+        raise ModelFileError(
+            f"{f.path}: robot {robot.name!r} has no closed-form IK: give [ik] q_start = [...] "
+            f"({robot.n} joint values near the start pose) for the numerical IK"
+        )
+    return numerical_ik_path(robot, path, q_start)
