@@ -230,6 +230,45 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _joint_values(text: str | None):
+    """'2.0' (every joint) or '2,2,3,...' (per joint)."""
+    if text is None:
+        return None
+    values = [float(v) for v in text.split(",")]
+    return values[0] if len(values) == 1 else np.asarray(values)
+
+
+def cmd_retime(args) -> int:
+    from spctom_casadi.retime import read_waypoints, retime
+
+    waypoints, names = read_waypoints(args.waypoints)
+    options = {"intervals": args.intervals} if args.method in (None, "ipopt") and args.jerk else {}
+    try:
+        traj = retime(
+            waypoints,
+            velocity=_joint_values(args.velocity),
+            acceleration=_joint_values(args.acceleration),
+            jerk=_joint_values(args.jerk),
+            duration=args.duration,
+            method=args.method,
+            joint_names=names,
+            **options,
+        )
+    except PlanningError as err:
+        print(f"no plan: {err}", file=sys.stderr)
+        return EXIT_NO_PLAN
+    r = traj.check_result.ratios
+    worst = {"velocity": "joint_velocity", "acceleration": "torque", "jerk": "torque_rate"}
+    print(
+        f"retime {args.waypoints} ({len(waypoints)} waypoints, {waypoints.shape[1]} joints) "
+        f"{traj.method}: T = {traj.motion_time:.4f} s, worst ratios "
+        + ", ".join(f"{k} {r[v]:.4f}" for k, v in worst.items() if v in r)
+        + f", status {traj.status}"
+    )
+    _export(traj, args)
+    return 0
+
+
 def cmd_study(args) -> int:
     from spctom_casadi.studies.runner import run_studies
 
@@ -303,6 +342,31 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--plot", help="write the tracking figure (PNG)")
     p = add(
+        "retime",
+        "time a joint path through waypoints within joint velocity/acceleration/jerk limits "
+        "(no robot model)",
+        "spctom retime waypoints.csv --velocity 2 --acceleration 5 --jerk 50 --csv plan.csv "
+        "--rate 500",
+    )
+    p.add_argument("waypoints", help="CSV: one row per waypoint, optional header of joint names")
+    for name, unit in (("velocity", "rad/s"), ("acceleration", "rad/s^2"), ("jerk", "rad/s^3")):
+        p.add_argument(
+            f"--{name}",
+            required=name == "acceleration",
+            help=f"|joint {name}| limit [{unit}]: one value, or one per joint (a,b,c,...)",
+        )
+    p.add_argument("--duration", type=float, help="a fixed motion time [s] (>= the optimum)")
+    p.add_argument(
+        "--method",
+        choices=("ipopt", "pctom"),
+        help="default: ipopt with --jerk (smooth), pctom without (bang-bang acceleration)",
+    )
+    p.add_argument("--intervals", type=int, default=200, help="Ipopt grid size N")
+    p.add_argument("--json", help="write the JSON report")
+    p.add_argument("--csv", help="write the trajectory (t, s, ..., q, qd, qdd, qddd) to CSV")
+    p.add_argument("--rate", type=float, help="CSV sample rate [Hz]")
+    p.add_argument("--plot", help="write the summary figure (PNG)")
+    p = add(
         "study",
         "run a study (or all) and write its report",
         "spctom study all --out results   # studies: curves, thesis_tables, "
@@ -318,6 +382,7 @@ COMMANDS = {
     "coefficients": cmd_coefficients,
     "solve": cmd_solve,
     "simulate": cmd_simulate,
+    "retime": cmd_retime,
     "study": cmd_study,
 }
 

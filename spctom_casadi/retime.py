@@ -1,0 +1,146 @@
+"""Plain retiming (issue 14): a joint path through waypoints, joint velocity / acceleration /
+jerk limits, no robot model; the same solvers and the same certificate as every plan.
+
+Decision: the time law of a kinematic problem is the one of a robot with identity dynamics,
+M(q) = I and G = 0. Then the path coefficients (2.37-2.41) are A = q', B = q'', Cg = 0 and
+a = q', b = 3 q'', c = q''', d = 0, so that the "torque" ``A sdd + B sd^2`` *is* the joint
+acceleration ``q' sdd + q'' sd^2`` and the "torque rate" is the joint jerk (the corrected
+2.25) exactly. The acceleration limits are therefore given as the torque rows and the jerk
+limits as the torque-rate rows: no inert rows, no duplicated ones, and the certificate's
+``torque`` / ``torque_rate`` ratios are the acceleration / jerk ratios (the Trajectory's
+``info['kinematic']`` says so; the CLI prints them under those names).
+
+Fixed duration: for kinematic limits, time scaling is exact: if s(t) keeps |qd| <= v,
+|qdd| <= a, |qddd| <= j, then s(alpha t) keeps alpha v, alpha^2 a, alpha^3 j. So the motion of
+duration D >= T_min is the time-optimal one slowed by alpha = T_min / D: of all motions along
+the path lasting D, it needs the smallest uniform fraction of the limits (velocity alpha,
+acceleration alpha^2, jerk alpha^3; any motion needing less would, sped up, beat T_min).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import casadi as ca
+import numpy as np
+
+from spctom_casadi import solvers
+from spctom_casadi.model.joint_path import JointPath, waypoint_path
+from spctom_casadi.model.robot import Robot
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits
+from spctom_casadi.trajectory import Trajectory
+
+KINEMATIC = "kinematic: torque = joint acceleration, torque rate = joint jerk (M = I, G = 0)"
+
+
+def kinematic_robot(n: int, joint_names: Sequence[str] = ()) -> Robot:
+    """The identity-dynamics robot of n joints: M = I, G = 0 (the module docstring)."""
+    return Robot(
+        name="kinematic",
+        n=n,
+        mass_matrix=lambda q: ca.SX.eye(n),
+        gravity=lambda q: ca.SX.zeros(n),
+        joint_names=tuple(joint_names),
+        description="identity dynamics for plain retiming",
+    )
+
+
+def kinematic_limits(n: int, velocity=None, acceleration=None, jerk=None) -> Limits:
+    """Symmetric joint limits (scalars or n-vectors) as the kinematic robot's rows."""
+    if acceleration is None:
+        raise ValueError("retiming needs joint acceleration limits (--acceleration)")
+    acc = np.broadcast_to(np.asarray(acceleration, float), (n,))
+    jrk = None if jerk is None else np.broadcast_to(np.asarray(jerk, float), (n,))
+    name = "kinematic v/a" + ("/j" if jerk is not None else "")
+    limits = Limits.symmetric(acc, jrk, name=name, source="retime limits")
+    return limits if velocity is None else limits.with_joint_limits(velocity=velocity)
+
+
+def retime(
+    path,
+    *,
+    velocity=None,
+    acceleration=None,
+    jerk=None,
+    duration: float | None = None,
+    method: str | None = None,
+    joint_names: Sequence[str] = (),
+    position_limits=None,
+    **options,
+) -> Trajectory:
+    """A certified time law along a joint path: waypoints (m, n) or a JointPath.
+
+    Waypoints go through :func:`~spctom_casadi.model.joint_path.waypoint_path` (the natural
+    quintic spline; ``position_limits`` = (lower, upper) keeps it inside them). Limits are
+    symmetric, scalars or per joint: ``acceleration`` is needed, ``velocity`` and ``jerk``
+    are optional. ``method``: ``"ipopt"`` (the default with jerk limits: the smooth
+    time-optimal law) or ``"pctom"`` (the default without: time-optimal, bang-bang).
+    ``duration``: a motion of exactly that time, the time-optimal one slowed uniformly (the
+    module docstring); ValueError if it is shorter than the time-optimal motion.
+    ``options`` go to the solver (e.g. ``intervals=400``).
+    """
+    if isinstance(path, JointPath):
+        joint_path, n = path, int(path.q(ca.SX.sym("s")).numel())
+    else:
+        q = np.asarray(path, float)
+        joint_path = waypoint_path("retime", q, position_limits=position_limits)
+        n = q.shape[1] if q.ndim == 2 else 0
+    dyn = PathDynamics(kinematic_robot(n, joint_names), joint_path)
+    limits = kinematic_limits(n, velocity, acceleration, jerk)
+    method = method or ("ipopt" if jerk is not None else "pctom")
+    traj = solvers.solve(method, dyn, limits, **options)
+    traj.info["kinematic"] = KINEMATIC
+    return traj if duration is None else slowed_to(traj, duration)
+
+
+def slowed_to(traj: Trajectory, duration: float) -> Trajectory:
+    """``traj`` time-scaled to last ``duration`` (kinematic limits only: see the module
+    docstring), certified again against the same limits."""
+    T = traj.motion_time
+    if not duration >= T * (1 - 1e-12):
+        raise ValueError(
+            f"duration {duration:g} s is shorter than the time-optimal motion, {T:.6g} s, "
+            "within these limits"
+        )
+    alpha = T / duration
+    slow = Trajectory(
+        traj.dynamics,
+        traj.limits,
+        traj.t / alpha,
+        traj.s,
+        traj.sd * alpha,
+        traj.sdd * alpha**2,
+        traj.sddd * alpha**3,
+        f"{traj.method} slowed to {duration:g} s",
+        info=traj.info | {"time_scale": alpha, "optimal_time": T},
+    )
+    return slow.certified()
+
+
+def read_waypoints(path) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Waypoints from a CSV file: one row per waypoint, one column per joint, an optional
+    header row of joint names; errors name the file and the line."""
+    import csv
+
+    rows, names = [], ()
+    with open(path, newline="") as fh:
+        for line, row in enumerate(csv.reader(fh), start=1):
+            cells = [c.strip() for c in row]
+            if not cells or all(not c for c in cells) or cells[0].startswith("#"):
+                continue
+            try:
+                rows.append([float(c) for c in cells])
+            except ValueError:
+                if rows or names:
+                    raise ValueError(f"{path}, line {line}: not a row of numbers: {row}") from None
+                names = tuple(cells)
+                continue
+            if len(rows[-1]) != len(rows[0]) or (names and len(rows[-1]) != len(names)):
+                raise ValueError(
+                    f"{path}, line {line}: {len(rows[-1])} values, expected "
+                    f"{len(names) or len(rows[0])}"
+                )
+    if len(rows) < 2:
+        raise ValueError(f"{path}: need at least 2 waypoint rows, found {len(rows)}")
+    return np.asarray(rows, float), names
