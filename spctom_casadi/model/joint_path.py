@@ -385,10 +385,58 @@ def numerical_ik_path(
     value of J falls below ``min_singular`` times the largest (a singular pose).
     """
     q0 = _check_ik_inputs(robot, path, q_start, grid)
-    fun = _IKFunctions(robot, path, substeps)
-    s_grid = np.linspace(0.0, 1.0, grid)
+    q, s = ca.SX.sym("q", robot.n), ca.SX.sym("s")
+    x, r = robot.fk_fun(q), ca.vec(path.r(s))
+    task = IKTask(q, s, r - x, ca.jacobian(x, q), ca.jacobian(r, s))
     where = f"{path.source}: numerical IK of {path.name!r} on {robot.name!r}"
-    nodes, iters = np.empty((grid, robot.n)), []
+    about = f"{path.name} by numerical IK on {robot.name}"
+    return ik_path(
+        task,
+        q0,
+        f"{path.name} (numerical IK)",
+        about,
+        where,
+        grid=grid,
+        tol=tol,
+        substeps=substeps,
+        min_singular=min_singular,
+        max_iter=max_iter,
+    )
+
+
+@dataclass
+class IKTask:
+    """An IK problem along s: the residual e(q, s) (zero on the solution), the task Jacobian
+    J(q) (d(task)/dq, so that Newton steps by J^+ e) and the task rate v(s) (J q' = v along
+    the solution). Position IK: e = r(s) - fk(q), J = dfk/dq, v = r'(s); pose IK adds the
+    orientation rows (:mod:`spctom_casadi.model.pose_path`). SX in the symbols q and s."""
+
+    q: ca.SX
+    s: ca.SX
+    residual: ca.SX
+    jacobian: ca.SX
+    rate: ca.SX
+
+
+def ik_path(
+    task: IKTask,
+    q0: np.ndarray,
+    name: str,
+    description: str,
+    where: str,
+    *,
+    grid: int = 401,
+    tol: float = 1e-12,
+    substeps: int = 16,
+    min_singular: float = 1e-6,
+    max_iter: int = 50,
+) -> PiecewisePath:
+    """The septic Hermite JointPath of the IK flow of ``task`` from ``q0`` (the engine of
+    :func:`numerical_ik_path`, whose docstring says how it works); ``where`` starts every
+    error message."""
+    fun = _IKFunctions(task, substeps)
+    s_grid = np.linspace(0.0, 1.0, grid)
+    nodes, iters = np.empty((grid, q0.size)), []
     q = q0
     for i, s in enumerate(s_grid):
         if i:
@@ -398,8 +446,7 @@ def numerical_ik_path(
     d1, d2, d3 = (np.asarray(x).T for x in fun.derivs.map(grid)(nodes.T, s_grid))
     info = dict(method="numerical IK", grid=grid, newton_iterations=max(iters))
     data = np.stack([nodes, d1, d2, d3], 1)
-    about = f"{path.name} by numerical IK on {robot.name}"
-    return hermite_path(f"{path.name} (numerical IK)", s_grid, data, about, info)
+    return hermite_path(name, s_grid, data, description, info)
 
 
 def _check_ik_inputs(robot: Robot, path: Path, q_start, grid: int) -> np.ndarray:
@@ -416,19 +463,17 @@ def _check_ik_inputs(robot: Robot, path: Path, q_start, grid: int) -> np.ndarray
 
 
 class _IKFunctions:
-    """CasADi Functions of the IK flow: fk and J, r(s), the flow's derivatives, an RK4 step."""
+    """CasADi Functions of the IK flow: residual and J, the flow's derivatives, an RK4 step.
 
-    def __init__(self, robot: Robot, path: Path, substeps: int) -> None:
-        n = robot.n
-        q, s, h = ca.SX.sym("q", n), ca.SX.sym("s"), ca.SX.sym("h")
-        x = robot.fk_fun(q)
-        J = ca.jacobian(x, q)
-        r = ca.vec(path.r(s))
-        rate = ca.jacobian(r, s)
-        flow = ca.solve(J, rate) if n == 3 else ca.mtimes(J.T, ca.solve(ca.mtimes(J, J.T), rate))
+    The flow is ``q' = J^-1 v`` for a square J, else the minimum-norm ``J^T (J J^T)^-1 v``.
+    """
+
+    def __init__(self, task: IKTask, substeps: int) -> None:
+        q, s, h, J = task.q, task.s, ca.SX.sym("h"), task.jacobian
+        square = J.shape[0] == J.shape[1]
+        flow = ca.solve(J, task.rate) if square else ca.mtimes(J.T, ca.solve(J @ J.T, task.rate))
         F = ca.Function("flow", [q, s], [flow])
-        self.fk_jac = ca.Function("fk_jac", [q], [x, J])
-        self.r = ca.Function("r", [s], [r])
+        self.res_jac = ca.Function("res_jac", [q, s], [task.residual, J])
         self.derivs = self._taylor(F, q, s)
         y, dt = q, h / substeps
         for i in range(substeps):
@@ -466,25 +511,24 @@ def _newton(
     min_singular: float,
     where: str,
 ) -> tuple[np.ndarray, int]:
-    """Minimum-norm Gauss-Newton with backtracking on fk(q) = r(s); checks J at the end."""
-    target = np.asarray(fun.r(s)).ravel()
+    """Minimum-norm Gauss-Newton with backtracking on e(q, s) = 0; checks J at the end."""
     if not np.all(np.isfinite(q)):
         raise PathError(
             f"{where} fails at s = {s:.6f}: the predictor diverged (a singular pose "
             "between the nodes?)"
         )
-    res, J = _residual(fun, q, target)
+    res, J = _residual(fun, q, s)
     steps = 0
     while steps <= max_iter:
         steps += 1
         polish = np.linalg.norm(res) <= tol  # one more full step past tol, kept if it helps
-        q, res, J, moved = _gauss_newton_step(fun, q, res, J, target, 1.0 if polish else 1e-6)
+        q, res, J, moved = _gauss_newton_step(fun, q, res, J, s, 1.0 if polish else 1e-6)
         if polish or not moved:
             break
     sv = np.linalg.svd(J, compute_uv=False)
     if not np.linalg.norm(res) <= tol:
         raise PathError(
-            f"{where} fails at s = {s:.6f}: Newton stalls at |fk(q) - r| = "
+            f"{where} fails at s = {s:.6f}: Newton stalls at |residual| = "
             f"{np.linalg.norm(res):.3g} > {tol:g}: out of reach, or a singular pose "
             f"(singular values of J there: {sv[-1]:.3g} to {sv[0]:.3g})"
         )
@@ -496,18 +540,18 @@ def _newton(
     return q, steps
 
 
-def _gauss_newton_step(fun: _IKFunctions, q, res, J, target, smallest: float):
+def _gauss_newton_step(fun: _IKFunctions, q, res, J, s: float, smallest: float):
     """The minimum-norm step J^+ res, halved down to ``smallest`` until |res| decreases."""
     dq = np.linalg.lstsq(J, res, rcond=None)[0]  # minimum-norm when n > 3
     step = 1.0
     while step >= smallest:
-        res_new, J_new = _residual(fun, q + step * dq, target)
+        res_new, J_new = _residual(fun, q + step * dq, s)
         if np.linalg.norm(res_new) < np.linalg.norm(res):
             return q + step * dq, res_new, J_new, True
         step /= 2
     return q, res, J, False
 
 
-def _residual(fun: _IKFunctions, q: np.ndarray, target: np.ndarray):
-    x, J = fun.fk_jac(q)
-    return target - np.asarray(x).ravel(), np.asarray(J)
+def _residual(fun: _IKFunctions, q: np.ndarray, s: float):
+    res, J = fun.res_jac(q, s)
+    return np.asarray(res).ravel(), np.asarray(J)
