@@ -320,7 +320,8 @@ def load_robot_path(name_or_path: str | FsPath, robot: Robot):
     - ``[joints] waypoints = [[...], ...]`` (optional ``degree``, ``within_limits = true``
       to keep the spline inside ``robot.limits``): :func:`~.joint_path.waypoint_path`;
     - ``[position]`` for a robot without closed-form IK (a URDF arm): the numerical IK
-      (:func:`~.joint_path.numerical_ik_path`) from ``[ik] q_start = [...]``;
+      (:func:`~.joint_path.numerical_ik_path`) from ``[ik] q_start = [...]``; with
+      ``[orientation]`` (and ``[tool]``) a pose path, :func:`~.pose_path.pose_ik_path`;
     - ``[position]`` otherwise: :func:`load_path`.
     """
     from spctom_casadi.model.joint_path import numerical_ik_path, waypoint_path
@@ -339,7 +340,8 @@ def load_robot_path(name_or_path: str | FsPath, robot: Robot):
         except (KeyError, ValueError) as err:
             raise ModelFileError(f"{f.path}: [joints]: {err}") from err
     path = load_path(name_or_path)
-    if robot.has_ik:
+    orientation = f.get("orientation", default=None)
+    if robot.has_ik and orientation is None:
         return path
     q_start = f.get("ik", "q_start", default=None)
     if q_start is None:
@@ -347,4 +349,39 @@ def load_robot_path(name_or_path: str | FsPath, robot: Robot):
             f"{f.path}: robot {robot.name!r} has no closed-form IK: give [ik] q_start = [...] "
             f"({robot.n} joint values near the start pose) for the numerical IK"
         )
-    return numerical_ik_path(robot, path, q_start)
+    if orientation is None:
+        return numerical_ik_path(robot, path, q_start)
+    return _pose_ik(f, path, orientation, robot, q_start)
+
+
+def _pose_ik(f: _File, position: Path, orientation, robot: Robot, q_start):
+    """``[orientation]`` (``rpy`` or ``matrix``, or ``keys = [{s, rpy or matrix}, ...]``)
+    and ``[tool]`` (``xyz``, ``rpy``: the tool frame in the tip frame) of a pose path file."""
+    from spctom_casadi.model.pose_path import (
+        PosePath,
+        constant_orientation,
+        key_orientations,
+        pose_ik_path,
+        tool_offset,
+    )
+
+    def rotation(table: dict, where: str):
+        for key in ("rpy", "matrix"):
+            if key in table:
+                return table[key]
+        raise ModelFileError(f"{f.path}: {where} needs rpy = [r, p, y] or matrix = [[...]]")
+
+    try:
+        if "keys" in orientation:
+            keys = orientation["keys"]
+            R = key_orientations(
+                [k.get("s") for k in keys], [rotation(k, "[[orientation.keys]]") for k in keys]
+            )
+        else:
+            R = constant_orientation(rotation(orientation, "[orientation]"))
+        tool = f.get("tool", default={})
+        offset = tool_offset(tool.get("xyz", (0, 0, 0)), tool.get("rpy", (0, 0, 0)))
+    except (TypeError, ValueError, AttributeError) as err:
+        raise ModelFileError(f"{f.path}: [orientation]/[tool]: {err}") from err
+    pose = PosePath(position.name, position, R, offset, position.description, str(f.path))
+    return pose_ik_path(robot, pose, q_start)
