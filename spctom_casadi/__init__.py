@@ -7,16 +7,20 @@ coefficients by AD); :class:`Limits` bound torques and torque rates; solvers ret
 
 from spctom_casadi.errors import ModelFileError, PathError, PlanningError, Status
 from spctom_casadi.model.files import load_limits, load_path, load_robot
+from spctom_casadi.model.joint_limits import JointLimits
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.path import Path
+from spctom_casadi.model.pose_path import PosePath
 from spctom_casadi.model.robot import Friction, Robot
 from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.retime import retime
 from spctom_casadi.trajectory import Trajectory
 
 __all__ = [
     "Coefficients",
     "Friction",
+    "JointLimits",
     "JointPath",
     "Limits",
     "ModelFileError",
@@ -24,11 +28,13 @@ __all__ = [
     "PathDynamics",
     "PathError",
     "PlanningError",
+    "PosePath",
     "Robot",
     "Status",
     "Trajectory",
     "load_limits",
     "load_path",
     "load_robot",
+    "retime",
 ]
 __version__ = "0.1.0"
