@@ -72,6 +72,7 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
             default="medium",
             help="limit set name: medium, high, low (and j20, j50 for the SCORBOT); default medium",
         )
+        p.add_argument("--tool-speed", type=float, help="tool point speed limit [m/s]")
         p.add_argument(
             "--limits-file",
             help="limits .toml file (default: the robot's; for a URDF robot a file keyed by "
@@ -93,6 +94,8 @@ def _problem(args) -> tuple[PathDynamics, object]:
     if hasattr(args, "limits"):
         limits = _limits(args, robot, robot_name)
         limits.check_robot(robot.n)
+        if args.tool_speed is not None:
+            limits = limits.with_tool_speed(args.tool_speed)
     return dyn, limits
 
 

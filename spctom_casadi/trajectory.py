@@ -63,6 +63,7 @@ class Samples:
     qddd: np.ndarray
     torque: np.ndarray
     torque_rate: np.ndarray
+    tool_speed: np.ndarray | None = None  # |dr/ds| sd of the tool point [m/s]
 
 
 @dataclass
@@ -133,6 +134,7 @@ class Trajectory:
             qddd,
             co.torque(sd, sdd),
             co.torque_rate(sd, sdd, sddd),
+            np.linalg.norm(co.dr, axis=1) * sd,
         )
 
     def resample(self, rate_hz: float) -> Samples:
@@ -270,6 +272,9 @@ def _limited(d: Samples, lim: Limits):
     ):
         if bound is not None:
             yield name, values, -bound, bound
+    if lim.tool_speed_max is not None:
+        v = np.array([lim.tool_speed_max])
+        yield "tool_speed", d.tool_speed[:, None], -v, v
 
 
 def _jsonable(obj):

@@ -243,11 +243,12 @@ def load_joint_limits(path: str | FsPath, robot: Robot) -> Limits:
     ``torque`` [N m], ``torque_rate`` [N m/s], ``velocity`` [rad/s], ``acceleration``
     [rad/s^2] and ``jerk`` [rad/s^3], all symmetric (|x| <= value). A missing ``torque`` or
     ``velocity`` is the model's (a URDF's effort and velocity, ``robot.limits``); the others
-    have no default: give them for every joint or for none. An unknown joint name or key is
-    an error naming the file and the line.
+    have no default: give them for every joint or for none. A top-level ``tool_speed``
+    [m/s] bounds the speed of the tool point. An unknown joint name or key is an error naming
+    the file and the line.
     """
     f = _File("limits", path)
-    unknown_top = set(f.data) - {"name", "description", "default", "joints"}
+    unknown_top = set(f.data) - {"name", "description", "default", "joints", "tool_speed"}
     if unknown_top:
         raise ModelFileError(f"{f.path}: unknown key {sorted(unknown_top)[0]!r}")
     default = _joint_limit_table(f, f.get("default", default={}), "[default]")
@@ -266,7 +267,7 @@ def load_joint_limits(path: str | FsPath, robot: Robot) -> Limits:
     if values["torque"] is None:
         raise ModelFileError(f"{f.path}: torque limits are needed for every joint")
     try:
-        return Limits.symmetric(
+        limits = Limits.symmetric(
             values["torque"],
             values["torque_rate"],
             name=f.get("name", default=f.path.stem),
@@ -274,6 +275,13 @@ def load_joint_limits(path: str | FsPath, robot: Robot) -> Limits:
         ).with_joint_limits(values["velocity"], values["acceleration"], values["jerk"])
     except ValueError as err:
         raise ModelFileError(str(err)) from err
+    speed = f.get("tool_speed", default=None)
+    if speed is None:
+        return limits
+    try:
+        return limits.with_tool_speed(speed)
+    except (TypeError, ValueError) as err:
+        raise ModelFileError(f"{f.path}, line {f.line_of('tool_speed')}: {err}") from err
 
 
 def _joint_limit_table(f: _File, table, where: str) -> dict:

@@ -43,6 +43,7 @@ class JointPath:
     description: str = ""
     source: str = "<python>"
     branch: str | None = None
+    tool_point: Callable[[ca.SX], ca.SX] | None = None  # r(s) an IK path was solved for
 
     def q(self, s):
         return ca.vec(ca.SX(self.joints(s))) if isinstance(s, ca.SX) else self.joints(s)
@@ -63,7 +64,12 @@ class PiecewisePath(JointPath):
 
 
 def hermite_path(
-    name: str, knots, derivatives, description: str = "", info: dict | None = None
+    name: str,
+    knots,
+    derivatives,
+    description: str = "",
+    info: dict | None = None,
+    tool_point: Callable[[ca.SX], ca.SX] | None = None,
 ) -> PiecewisePath:
     """The piecewise Hermite polynomial of degree 2k - 1 through ``derivatives`` (m, k, n)."""
     knots = np.asarray(knots, dtype=float)
@@ -79,7 +85,13 @@ def hermite_path(
     s = ca.SX.sym("s")
     fun = ca.Function(f"q_{_identifier(name)}", [s], [_piecewise(s, knots, coeffs)])
     return PiecewisePath(
-        name, fun, description=description, knots=knots, derivatives=data, info=dict(info or {})
+        name,
+        fun,
+        description=description,
+        tool_point=tool_point,
+        knots=knots,
+        derivatives=data,
+        info=dict(info or {}),
     )
 
 
@@ -401,6 +413,7 @@ def numerical_ik_path(
         substeps=substeps,
         min_singular=min_singular,
         max_iter=max_iter,
+        tool_point=path.r,
     )
 
 
@@ -430,10 +443,11 @@ def ik_path(
     substeps: int = 16,
     min_singular: float = 1e-6,
     max_iter: int = 50,
+    tool_point: Callable[[ca.SX], ca.SX] | None = None,
 ) -> PiecewisePath:
     """The septic Hermite JointPath of the IK flow of ``task`` from ``q0`` (the engine of
     :func:`numerical_ik_path`, whose docstring says how it works); ``where`` starts every
-    error message."""
+    error message; ``tool_point``: the target r(s), kept for tool-speed limits."""
     fun = _IKFunctions(task, substeps)
     s_grid = np.linspace(0.0, 1.0, grid)
     nodes, iters = np.empty((grid, q0.size)), []
@@ -446,7 +460,7 @@ def ik_path(
     d1, d2, d3 = (np.asarray(x).T for x in fun.derivs.map(grid)(nodes.T, s_grid))
     info = dict(method="numerical IK", grid=grid, newton_iterations=max(iters))
     data = np.stack([nodes, d1, d2, d3], 1)
-    return hermite_path(name, s_grid, data, description, info)
+    return hermite_path(name, s_grid, data, description, info, tool_point)
 
 
 def _check_ik_inputs(robot: Robot, path: Path, q_start, grid: int) -> np.ndarray:

@@ -175,5 +175,6 @@ def pose_ik_path(
         where,
         grid=grid,
         tol=tol,
+        tool_point=path.position.r,
         **options,
     )

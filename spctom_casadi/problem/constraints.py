@@ -8,7 +8,9 @@ Second-order rows (torque (2.37), joint velocity and joint acceleration), per ro
   otherwise, and only then are the rows linear in x = sd^2, as the PCTOM and VLC need);
 - joint acceleration ``qdd = q' sdd + q'' sd^2``: P = q', Q = q'', R = 0;
 - joint velocity ``|q' sd| <= v``, squared to stay linear in x = sd^2: P = 0, Q = q'^2,
-  R = 0, bounds [-v^2, v^2].
+  R = 0, bounds [-v^2, v^2];
+- tool speed ``|r' sd| <= v_tool`` (r the tool point), squared likewise: one row, P = 0,
+  Q = |r'|^2, R = 0, bounds [-v_tool^2, v_tool^2].
 
 Third-order rows (torque rate (2.31) and joint jerk), per row r::
 
@@ -60,6 +62,9 @@ def second_order_bounds(limits: Limits) -> tuple[np.ndarray, np.ndarray, tuple[s
         if bound is not None:
             lo, hi = lo + [-(bound**power)], hi + [bound**power]
             names += [name] * limits.n
+    if limits.tool_speed_max is not None:
+        lo, hi = lo + [[-(limits.tool_speed_max**2)]], hi + [[limits.tool_speed_max**2]]
+        names += ["tool_speed"]
     return np.concatenate(lo), np.concatenate(hi), tuple(names)
 
 
@@ -85,6 +90,10 @@ def second_order(co, limits: Limits) -> Rows:
         P, Q, R, S = P + [co.dq], Q + [co.ddq], R + [zero], S + [zero]
     if limits.velocity_max is not None:
         P, Q, R, S = P + [zero], Q + [co.dq * co.dq], R + [zero], S + [zero]
+    if limits.tool_speed_max is not None:
+        speed2 = ca.sumsqr(co.dr) if sym else np.sum(co.dr**2, axis=1, keepdims=True)
+        one = _zeros_like(speed2, sym)
+        P, Q, R, S = P + [one], Q + [speed2], R + [one], S + [one]
     return Rows(tuple(_cat(x, sym) for x in (P, Q, R, S)), *second_order_bounds(limits))
 
 

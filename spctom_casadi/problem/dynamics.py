@@ -47,11 +47,14 @@ class Coefficients:
     Fc: np.ndarray | None = None  # planned Coulomb friction, coulomb sign(q') (None: zero)
     Fv: np.ndarray | None = None  # planned viscous friction, viscous q': torque Fv sd
     dFv: np.ndarray | None = None  # its s-derivative, viscous q''
+    dr: np.ndarray | None = None  # tool point velocity per unit s, dr/ds (len(s), 3) [m]
 
     def __post_init__(self) -> None:
         for name in ("Fc", "Fv", "dFv"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros_like(self.A))
+        if self.dr is None:
+            self.dr = np.zeros((self.A.shape[0], 3))
 
     def torque(self, sd, sdd) -> np.ndarray:
         """T = A sdd + B sd^2 + Cg (2.37) (+ Fc + Fv sd, friction when planned with it)."""
@@ -113,9 +116,9 @@ class PathDynamics:
         if plan_friction and robot.friction is None:
             raise ValueError(f"robot {robot.name!r} has no friction parameters to plan with")
         self.plan_friction = plan_friction
-        exprs = self._expressions(self.q_expr)
+        exprs = self._expressions(self.q_expr) + [self._tool_velocity()]
         self.function = ca.Function(
-            "path_dynamics", [self.s], exprs, ["s"], list(FIELDS), {"cse": True}
+            "path_dynamics", [self.s], exprs, ["s"], [*FIELDS, "dr"], {"cse": True}
         )
         self._mapped: dict[int, ca.Function] = {}
         self._check_joint_rates(max_joint_rate)
@@ -163,6 +166,21 @@ class PathDynamics:
         fc, fv = self._friction()
         return [q, dq, ddq, dddq, A, B, G, A, b, c, d, fc * ca.sign(dq), fv * dq, fv * ddq]
 
+    def _tool_velocity(self) -> ca.SX:
+        """dr/ds of the tool point (the tool-speed rows): the Cartesian path's r(s), a joint
+        path's own ``tool_point`` (pose and IK paths: their target r(s)), else fk(q(s));
+        ``has_tool_point`` says whether there is one (zeros if not)."""
+        if not isinstance(self.path, JointPath):
+            point = ca.vec(self.path.r(self.s))
+        elif self.path.tool_point is not None:
+            point = ca.vec(self.path.tool_point(self.s))
+        elif self.robot.fk_fun is not None:
+            point = self.robot.fk_fun(self.q_expr)
+        else:
+            point = None
+        self.has_tool_point = point is not None
+        return ca.SX.zeros(3) if point is None else ca.jacobian(point, self.s)
+
     def _friction(self) -> tuple[ca.DM, ca.DM]:
         if not self.plan_friction:
             return ca.DM.zeros(self.n), ca.DM.zeros(self.n)
@@ -204,7 +222,9 @@ class PathDynamics:
         if N not in self._mapped:
             self._mapped[N] = self.function.map(N)
         out = self._mapped[N](s_grid)
-        arrays = {k: np.asarray(v).T.reshape(N, self.n) for k, v in zip(FIELDS, out, strict=True)}
+        arrays = {
+            k: np.asarray(v).T.reshape(N, -1) for k, v in zip([*FIELDS, "dr"], out, strict=True)
+        }
         return Coefficients(s=s_grid, **arrays)
 
     def at(self, s: float) -> Coefficients:

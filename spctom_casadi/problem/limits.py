@@ -32,6 +32,7 @@ class Limits:
     velocity_max: np.ndarray | None = None  # |qd| [rad/s], optional
     acceleration_max: np.ndarray | None = None  # |qdd| [rad/s^2], optional
     joint_jerk_max: np.ndarray | None = None  # |qddd| [rad/s^3], optional
+    tool_speed_max: float | None = None  # |dr/dt| of the tool point [m/s], optional
 
     @classmethod
     def symmetric(
@@ -57,6 +58,9 @@ class Limits:
                 raise ValueError(
                     f"{source}: {what} needs {n} positive finite entries, got {v.tolist()}"
                 )
+        v = self.tool_speed_max
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{source}: tool_speed_max must be positive and finite, got {v!r}")
         return self
 
     @property
@@ -76,6 +80,7 @@ class Limits:
             velocity_max=None,
             acceleration_max=None,
             joint_jerk_max=None,
+            tool_speed_max=None,
         )
 
     def without_rates(self) -> Limits:
@@ -104,6 +109,10 @@ class Limits:
             acceleration_max=arr(acceleration),
             joint_jerk_max=arr(jerk),
         ).validated()
+
+    def with_tool_speed(self, speed: float | None) -> Limits:
+        """The same limits plus |tool point velocity| <= speed [m/s] (None: without)."""
+        return replace(self, tool_speed_max=None if speed is None else float(speed)).validated()
 
     def scale_jerk(self, factor: float) -> Limits:
         """Jerk limits multiplied by ``factor`` (the convergence study)."""

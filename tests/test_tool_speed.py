@@ -1,0 +1,77 @@
+"""Tool-speed limits (issue 14): one second-order row |r'(s)| sd <= v per path, in the PCTOM,
+the transcription and the certificate.
+
+Independent check: the tool point from forward kinematics of the resampled joint motion (the
+robot's tool frame times the tool offset), its speed by central differences in time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import spctom_casadi as sc
+from spctom_casadi import solvers
+from spctom_casadi.model.files import load_joint_limits
+from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.model.pose_path import PosePath, constant_orientation, pose_ik_path, tool_offset
+
+DATA = FsPath(__file__).parent / "data"
+Q0 = np.array([0.0, -1.6, 1.2, -1.2, -1.5, 0.0])
+OFFSET = tool_offset([0.0, 0.0, 0.15])
+SPEED = 0.4  # [m/s]: well below what the torque limits allow on this 0.35 m line
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return sc.load_robot(DATA / "ur5.urdf")
+
+
+@pytest.fixture(scope="module")
+def weld(ur5):
+    T0 = np.asarray(ur5.pose(Q0)) @ OFFSET
+    line = sc.Path("line", lambda s: ca.DM(T0[:3, 3]) + s * ca.DM([0.0, 0.3, -0.18]))
+    path = PosePath("weld", line, constant_orientation(T0[:3, :3]), OFFSET)
+    return sc.PathDynamics(ur5, pose_ik_path(ur5, path, Q0))
+
+
+def _measured_speed(ur5, traj, rate=5000.0):
+    q = traj.resample(rate).q
+    p = np.array([(np.asarray(ur5.pose(qi)) @ OFFSET)[:3, 3] for qi in q])
+    return np.linalg.norm(np.gradient(p, 1.0 / rate, axis=0), axis=1)
+
+
+@pytest.mark.parametrize("method", ["pctom", "ipopt"])
+def test_planned_tool_speed_within_the_limit(ur5, weld, method):
+    torque = ur5.limits.effort
+    limits = sc.Limits.symmetric(torque, 10 * torque).with_tool_speed(SPEED)
+    options = {"intervals": 100} if method == "ipopt" else {}
+    traj = solvers.solve(method, weld, limits, **options)
+    speed = _measured_speed(ur5, traj)
+    # the certificate's 0.1 %, plus the central differences' O(dt^2) error (dt = 0.2 ms: 1e-6)
+    assert speed.max() <= SPEED * 1.001 + 1e-5
+    assert speed.max() >= 0.99 * SPEED  # the limit is active on this line
+    # the certificate measures the same speed (its dense grid vs 5 kHz samples: within 0.2 %)
+    assert traj.check_result.ratios["tool_speed"] == pytest.approx(speed.max() / SPEED, abs=2e-3)
+    # the line is 0.35 m long: at most SPEED on it takes at least 0.35 / SPEED
+    assert traj.motion_time >= np.linalg.norm([0.0, 0.3, -0.18]) / SPEED
+
+
+def test_tool_speed_needs_a_tool_point():
+    robot = sc.Robot("no fk", 2, lambda q: ca.SX.eye(2), lambda q: ca.SX.zeros(2))
+    dyn = sc.PathDynamics(robot, waypoint_path("line", [[0.0, 0.0], [1.0, 1.0]]))
+    limits = sc.Limits.symmetric([1.0, 1.0]).with_tool_speed(0.1)
+    with pytest.raises(ValueError, match="no tool point"):
+        solvers.solve("pctom", dyn, limits)
+
+
+def test_tool_speed_in_the_limits_file(tmp_path, ur5):
+    file = tmp_path / "lim.toml"
+    file.write_text("tool_speed = 0.25\n[default]\ntorque_rate = 100\n")
+    assert load_joint_limits(file, ur5).tool_speed_max == 0.25
+    file.write_text("tool_speed = -1\n")
+    with pytest.raises(sc.ModelFileError, match="lim.toml, line 1: .*tool_speed_max must be"):
+        load_joint_limits(file, ur5)
