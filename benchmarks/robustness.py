@@ -77,10 +77,7 @@ def _random_joint_path(robot_name: str, seed: int, spread: float = 0.6):
         }[robot_name]
         waypoints = np.asarray(nominal) + spread * rng.standard_normal((4, robot.n))
         path = waypoint_path(f"random-{robot_name}-{seed}", waypoints)
-        if robot_name == "ur5":
-            torque = robot.limits.effort
-        else:
-            torque = load_limits(robot_name).torque_max
+        torque = robot.limits.effort if robot_name == "ur5" else load_limits(robot_name).torque_max
         return PathDynamics(robot, path), Limits.symmetric(torque, 10 * torque, name="10x")
 
     return build
