@@ -157,6 +157,8 @@ class Trajectory:
         """Worst ratio of every limited quantity over the dense resampling (1 = on the
         limit); stored on the result."""
         d, lim = self.dense(per_interval), self.limits
+        if lim.tool_speed_max is not None and not self.dynamics.has_tool_point:
+            raise ValueError("tool-speed limits on a path without a tool point: nothing to check")
         worst: dict[str, tuple[float, float]] = {}
         for name, values, lo, hi in _limited(d, lim):
             r = limit_ratio(values, lo, hi)
