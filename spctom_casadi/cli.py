@@ -69,8 +69,8 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
     if limits:
         p.add_argument(
             "--limits",
-            default="medium",
-            help="limit set name: medium, high, low (and j20, j50 for the SCORBOT); default medium",
+            help="limit set name: medium, high, low (and j20, j50 for the SCORBOT); default medium"
+            " (TOML robots only)",
         )
         p.add_argument("--tool-speed", type=float, help="tool point speed limit [m/s]")
         p.add_argument(
@@ -102,10 +102,15 @@ def _problem(args) -> tuple[PathDynamics, object]:
 def _limits(args, robot, robot_name: str):
     """A URDF robot's limits: a joint-name limits file, else the URDF's own."""
     if FsPath(robot_name).suffix == ".urdf":
+        if args.limits:
+            raise ValueError(
+                f"--limits {args.limits}: limit sets are for TOML robots; a URDF robot takes "
+                "a joint-name --limits-file (docs/own_robot.md)"
+            )
         if args.limits_file:
             return load_joint_limits(args.limits_file, robot)
         return robot.limits.planning_limits(name="urdf")
-    return load_limits(args.limits_file or robot_name, args.limits)
+    return load_limits(args.limits_file or robot_name, args.limits or "medium")
 
 
 def cmd_models(args) -> int:

@@ -85,6 +85,8 @@ def test_cli_urdf_with_tip_and_limits_file(tmp_path, capsys):
     assert "T = " in capsys.readouterr().out
     assert main([*argv, "--tip", "no_such_link"]) == 2
     assert "no link 'no_such_link'" in capsys.readouterr().err
+    assert main([*argv, "--limits", "high"]) == 2  # a TOML limit set means nothing here
+    assert "limit sets are for TOML robots" in capsys.readouterr().err
 
 
 def test_cli_position_limit_opt_out(tmp_path, capsys):

@@ -138,18 +138,18 @@ class PathDynamics:
         r = self.path.r(self.s)
         elbow = self.robot.elbow
         if elbow is None:
-            if self.robot.ik is None:
+            if not self.robot.has_ik:
                 raise ValueError(
                     f"robot {self.robot.name!r} has no inverse kinematics for the Cartesian "
                     f"path {self.path.name!r}: give a JointPath, or build one with "
                     "spctom_casadi.model.joint_path.numerical_ik_path"
                 )
-            return ca.vec(self.robot.ik(r, self.branch))
+            return ca.vec(self.robot.inverse_kinematics(r, self.branch))
         source = f"{self.path.source} ({self.path.name} on {self.robot.name})"
         h = elbow.radicand(r)
         self.touches = find_touches(h, self.s, source=source)
         root = signed_root(h, self.s, elbow.branch_sign(self.branch), self.touches)
-        return ca.vec(elbow.solve(r, self.branch, root))
+        return ca.vec(self.robot.inverse_kinematics(r, self.branch, root))
 
     def _expressions(self, q: ca.SX) -> list[ca.SX]:
         s, rob = self.s, self.robot
