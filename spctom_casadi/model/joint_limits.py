@@ -101,6 +101,7 @@ class JointLimits:
 
 
 POSITION_GRID = 10001  # s samples 1e-4 apart: finer than any waypoint spacing we accept
+POSITION_TOL = 1e-12  # [rad or m]: a path touching its limit may cross it by roundoff only
 
 
 def check_positions(limits: JointLimits, s: np.ndarray, q: np.ndarray, where: str) -> None:
@@ -111,17 +112,11 @@ def check_positions(limits: JointLimits, s: np.ndarray, q: np.ndarray, where: st
     """
     q = np.atleast_2d(q)
     over = np.maximum(q - limits.upper, limits.lower - q)  # > 0 outside, per sample and joint
-    if not np.any(over > 0):
+    if not np.any(over > POSITION_TOL):
         return
     i, j = np.unravel_index(np.argmax(over), over.shape)
-    side, bound = (
-        ("upper", limits.upper[j])
-        if q[i, j] > limits.upper[j]
-        else (
-            "lower",
-            limits.lower[j],
-        )
-    )
+    above = q[i, j] > limits.upper[j]
+    side, bound = ("upper", limits.upper[j]) if above else ("lower", limits.lower[j])
     raise PathError(
         f"{where}: joint {limits.names[j]!r} leaves its position limits: q = {q[i, j]:.4f} at "
         f"s = {s[i]:.4f}, past the {side} limit {bound:.4f} by {over[i, j]:.4g} (the largest "

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi.errors import PathError
+from spctom_casadi.model.joint_limits import POSITION_TOL
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
 
@@ -193,9 +194,6 @@ def waypoint_path(
             return limited_spline(name, knots, _septic_data(knots, coeffs), lower, upper, about)
         info["position_limits"] = "the natural spline is inside"
     return hermite_path(name, knots, data, about, info=info)
-
-
-POSITION_TOL = 1e-12  # [rad or m]: a waypoint on its limit may exceed it by roundoff only
 
 
 def limited_spline(name: str, knots, data, lower, upper, description: str = ""):
