@@ -36,9 +36,10 @@ from spctom_casadi.model.files import (
     ModelFileError,
     builtin_names,
     limit_set_names,
+    load_joint_limits,
     load_limits,
-    load_path,
     load_robot,
+    load_robot_path,
     model_file,
     path_robot,
 )
@@ -89,6 +90,12 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
         "--robot", help="built-in robot name or .toml file (default: the robot the path file names)"
     )
     p.add_argument("--branch", help="IK branch, e.g. up or down (default: the path's)")
+    p.add_argument("--tip", help="URDF robots: the tool link (default: the chain's end)")
+    p.add_argument(
+        "--no-position-limits",
+        action="store_true",
+        help="plan even where the path leaves the robot's joint position limits",
+    )
     p.add_argument(
         "--plan-friction",
         action="store_true",
@@ -97,33 +104,61 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
     if limits:
         p.add_argument(
             "--limits",
-            default="medium",
-            help="limit set name: medium, high, low (and j20, j50 for the SCORBOT); default medium",
+            help="limit set name: medium, high, low (and j20, j50 for the SCORBOT); default medium"
+            " (TOML robots only)",
         )
-        p.add_argument("--limits-file", help="limits .toml file (default: the robot's)")
+        p.add_argument("--tool-speed", type=float, help="tool point speed limit [m/s]")
+        p.add_argument(
+            "--limits-file",
+            help="limits .toml file (default: the robot's; for a URDF robot a file keyed by "
+            "joint name, default: the URDF's effort and velocity limits)",
+        )
 
 
 def _problem(args) -> tuple[PathDynamics, object]:
     robot_name = args.robot or path_robot(args.path) or "elbow"
-    robot = load_robot(robot_name)
+    robot = load_robot(robot_name, tip_link=args.tip)
     limits = None
     if hasattr(args, "limits"):  # every file is read and checked before the dynamics are built
-        source = _limits_source(args, robot_name)
-        limits = load_limits(source, args.limits)
-        try:
-            limits.check_robot(robot.n)
-        except ValueError as err:
-            raise ValueError(f"{model_file('limits', source)}: {err}") from err
-    path = load_path(args.path)
-    dyn = PathDynamics(robot, path, branch=args.branch, plan_friction=args.plan_friction)
+        limits = _limits(args, robot, robot_name)
+        if args.tool_speed is not None:
+            limits = limits.with_tool_speed(args.tool_speed)
+    dyn = PathDynamics(
+        robot,
+        load_robot_path(args.path, robot),
+        branch=args.branch,
+        plan_friction=args.plan_friction,
+        check_position_limits=not args.no_position_limits,
+    )
     return dyn, limits
+
+
+def _limits(args, robot, robot_name: str):
+    """A URDF robot's limits: a joint-name limits file, else the URDF's own; a TOML robot's:
+    --limits-file, else the built-in robot's own file."""
+    if FsPath(robot_name).suffix == ".urdf":
+        if args.limits:
+            raise ValueError(
+                f"--limits {args.limits}: limit sets are for TOML robots; a URDF robot takes "
+                "a joint-name --limits-file (docs/own_robot.md)"
+            )
+        if args.limits_file:
+            return load_joint_limits(args.limits_file, robot)
+        return robot.limits.planning_limits(name="urdf")
+    source = _limits_source(args, robot_name)
+    limits = load_limits(source, args.limits or "medium")
+    try:
+        limits.check_robot(robot.n)
+    except ValueError as err:
+        raise ValueError(f"{model_file('limits', source)}: {err}") from err
+    return limits
 
 
 def _limits_source(args, robot_name: str) -> str:
     """The limits file: --limits-file, else the built-in robot's; a robot file has none."""
     if args.limits_file:
         return args.limits_file
-    if FsPath(robot_name).suffix in (".toml", ".urdf") or FsPath(robot_name).exists():
+    if FsPath(robot_name).suffix == ".toml" or FsPath(robot_name).exists():
         raise ValueError(
             f"{robot_name}: a robot file holds no limits; give them with --limits-file "
             "(a copy of models/limits/elbow.toml)"
@@ -283,6 +318,45 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _joint_values(text: str | None):
+    """'2.0' (every joint) or '2,2,3,...' (per joint)."""
+    if text is None:
+        return None
+    values = [float(v) for v in text.split(",")]
+    return values[0] if len(values) == 1 else np.asarray(values)
+
+
+def cmd_retime(args) -> int:
+    from spctom_casadi.retime import read_waypoints, retime
+
+    waypoints, names = read_waypoints(args.waypoints)
+    options = {"intervals": args.intervals} if args.method in (None, "ipopt") and args.jerk else {}
+    try:
+        traj = retime(
+            waypoints,
+            velocity=_joint_values(args.velocity),
+            acceleration=_joint_values(args.acceleration),
+            jerk=_joint_values(args.jerk),
+            duration=args.duration,
+            method=args.method,
+            joint_names=names,
+            **options,
+        )
+    except PlanningError as err:
+        print(f"no plan: {err}", file=sys.stderr)
+        return EXIT_NO_PLAN
+    r = traj.check_result.ratios
+    worst = {"velocity": "joint_velocity", "acceleration": "torque", "jerk": "torque_rate"}
+    print(
+        f"retime {args.waypoints} ({len(waypoints)} waypoints, {waypoints.shape[1]} joints) "
+        f"{traj.method}: T = {traj.motion_time:.4f} s, worst ratios "
+        + ", ".join(f"{k} {r[v]:.4f}" for k, v in worst.items() if v in r)
+        + f", status {traj.status}"
+    )
+    _export(traj, args)
+    return 0
+
+
 def cmd_study(args) -> int:
     from spctom_casadi.studies.runner import run_studies
 
@@ -362,6 +436,31 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--plot", help="write the tracking figure (PNG)")
     p = add(
+        "retime",
+        "time a joint path through waypoints within joint velocity/acceleration/jerk limits "
+        "(no robot model)",
+        "spctom retime waypoints.csv --velocity 2 --acceleration 5 --jerk 50 --csv plan.csv "
+        "--rate 500",
+    )
+    p.add_argument("waypoints", help="CSV: one row per waypoint, optional header of joint names")
+    for name, unit in (("velocity", "rad/s"), ("acceleration", "rad/s^2"), ("jerk", "rad/s^3")):
+        p.add_argument(
+            f"--{name}",
+            required=name == "acceleration",
+            help=f"|joint {name}| limit [{unit}]: one value, or one per joint (a,b,c,...)",
+        )
+    p.add_argument("--duration", type=float, help="a fixed motion time [s] (>= the optimum)")
+    p.add_argument(
+        "--method",
+        choices=("ipopt", "pctom"),
+        help="default: ipopt with --jerk (smooth), pctom without (bang-bang acceleration)",
+    )
+    p.add_argument("--intervals", type=int, default=200, help="Ipopt grid size N")
+    p.add_argument("--json", help="write the JSON report")
+    p.add_argument("--csv", help="write the trajectory (t, s, ..., q, qd, qdd, qddd) to CSV")
+    p.add_argument("--rate", type=float, help="CSV sample rate [Hz]")
+    p.add_argument("--plot", help="write the summary figure (PNG)")
+    p = add(
         "study",
         "run a study (or all) and write its report",
         "spctom study all --out results   # studies: curves, thesis_tables, "
@@ -377,6 +476,7 @@ COMMANDS = {
     "coefficients": cmd_coefficients,
     "solve": cmd_solve,
     "simulate": cmd_simulate,
+    "retime": cmd_retime,
     "study": cmd_study,
 }
 

@@ -85,6 +85,7 @@ class Samples:
     qddd: np.ndarray
     torque: np.ndarray
     torque_rate: np.ndarray
+    tool_speed: np.ndarray | None = None  # |dr/ds| sd of the tool point [m/s]
 
 
 @dataclass
@@ -165,6 +166,7 @@ class Trajectory:
             qddd,
             co.torque(sd, sdd),
             co.torque_rate(sd, sdd, sddd),
+            np.linalg.norm(co.dr, axis=1) * sd,
         )
 
     def resample(self, rate_hz: float) -> Samples:
@@ -383,7 +385,8 @@ def limited_values(d: Samples, limits: Limits):
     """(kind, sampled values) of every kind of limit the limits bound (limits.KINDS)."""
     for kind in KINDS:
         if kind.present(limits):
-            yield kind, getattr(d, kind.sampled)
+            values = getattr(d, kind.sampled)
+            yield kind, values if values.ndim == 2 else values[:, None]
 
 
 def _sdd_free_nodes(sdd_jumps: str, nodes: int) -> np.ndarray:

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi.errors import PathError
+from spctom_casadi.model.joint_limits import POSITION_TOL
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
 
@@ -43,6 +44,7 @@ class JointPath:
     description: str = ""
     source: str = "<python>"
     branch: str | None = None
+    tool_point: Callable[[ca.SX], ca.SX] | None = None  # r(s) an IK path was solved for
 
     def q(self, s):
         return ca.vec(ca.SX(self.joints(s))) if isinstance(s, ca.SX) else self.joints(s)
@@ -63,7 +65,12 @@ class PiecewisePath(JointPath):
 
 
 def hermite_path(
-    name: str, knots, derivatives, description: str = "", info: dict | None = None
+    name: str,
+    knots,
+    derivatives,
+    description: str = "",
+    info: dict | None = None,
+    tool_point: Callable[[ca.SX], ca.SX] | None = None,
 ) -> PiecewisePath:
     """The piecewise Hermite polynomial of degree 2k - 1 through ``derivatives`` (m, k, n)."""
     knots = np.asarray(knots, dtype=float)
@@ -79,7 +86,13 @@ def hermite_path(
     s = ca.SX.sym("s")
     fun = ca.Function(f"q_{_identifier(name)}", [s], [_piecewise(s, knots, coeffs)])
     return PiecewisePath(
-        name, fun, description=description, knots=knots, derivatives=data, info=dict(info or {})
+        name,
+        fun,
+        description=description,
+        tool_point=tool_point,
+        knots=knots,
+        derivatives=data,
+        info=dict(info or {}),
     )
 
 
@@ -141,7 +154,12 @@ def _piecewise(s: ca.SX, knots: np.ndarray, coeffs: np.ndarray) -> ca.SX:
 
 
 def waypoint_path(
-    name: str, waypoints, s_knots=None, degree: int = 5, description: str = ""
+    name: str,
+    waypoints,
+    s_knots=None,
+    degree: int = 5,
+    description: str = "",
+    position_limits=None,
 ) -> PiecewisePath:
     """The natural spline of odd ``degree`` (5 or 7) through joint waypoints (m, n).
 
@@ -153,6 +171,11 @@ def waypoint_path(
     than k waypoints the spline is the interpolating polynomial of degree m - 1 (m = 2: the
     straight line). Knots: ``s_knots`` (strictly increasing from 0 to 1), by default the
     chord length sum |q_i - q_(i-1)| normalized to [0, 1].
+
+    ``position_limits``: a :class:`~spctom_casadi.model.joint_limits.JointLimits` (e.g.
+    ``robot.limits``) or a pair (lower, upper) of n-vectors. Then the path stays inside them
+    or this raises ValueError (a waypoint outside, naming it and the joint): where the natural
+    spline overshoots, :func:`limited_spline` replaces it.
     """
     q = _check_waypoints(name, waypoints)
     if degree not in (5, 7):
@@ -162,13 +185,95 @@ def waypoint_path(
     knots = _chord_knots(name, q) if s_knots is None else _check_knots(name, s_knots, len(q))
     k = (degree + 1) // 2
     data = _natural_derivatives(knots, q, k) if len(q) >= k else _polynomial_data(knots, q, k)
-    return hermite_path(
-        name,
-        knots,
-        data,
-        description or f"natural degree-{degree} spline",
-        info={"method": "waypoints", "degree": degree, "waypoints": len(q)},
+    info = {"method": "waypoints", "degree": degree, "waypoints": len(q)}
+    about = description or f"natural degree-{degree} spline"
+    if position_limits is not None:
+        lower, upper = _position_bounds(name, position_limits, q)
+        coeffs = _interval_coefficients(np.diff(knots), data[:-1], data[1:])
+        if np.any(_overshoot(coeffs, lower, upper) > POSITION_TOL):
+            return limited_spline(name, knots, _septic_data(knots, coeffs), lower, upper, about)
+        info["position_limits"] = "the natural spline is inside"
+    return hermite_path(name, knots, data, about, info=info)
+
+
+def limited_spline(name: str, knots, data, lower, upper, description: str = ""):
+    """A C^3 septic Hermite spline through the waypoints ``data[:, 0]`` inside [lower, upper].
+
+    ``data`` (m, 4, n): q and its first three s-derivatives at the knots (those of a natural
+    spline: the septic Hermite through them is that spline, interval by interval). Decision
+    (knot-derivative shrinking, not knot insertion, which would add points the user did not
+    ask for): where joint j leaves its limits on an interval, its derivatives 1..3 at both
+    knots of the interval are halved, repeatedly, and after 12 halvings set to 0. With zero
+    derivatives an interval is the degree-7 smoothstep ``q_i + (q_(i+1) - q_i)(35 t^4 - 84
+    t^5 + 70 t^6 - 20 t^7)``, monotone between two waypoints that are inside: so the loop
+    ends, and the intervals where nothing overshoots keep the natural spline's shape. The
+    extremes are found exactly (the real roots of dq/ds on each interval). Cost of the fix:
+    a joint whose derivatives are all zero at a knot pauses there (dq/ds = 0), which the time
+    law takes in its stride while another joint moves (``info`` lists the shrunk knots).
+    """
+    knots, data = np.asarray(knots, float), np.array(data, float)
+    h, factor = np.diff(knots), np.ones((len(knots), data.shape[2]))
+    for _ in range(14):
+        scaled = data.copy()
+        scaled[:, 1:] *= factor[:, None, :]
+        over = _overshoot(_interval_coefficients(h, scaled[:-1], scaled[1:]), lower, upper)
+        bad = over > POSITION_TOL  # (m - 1, n)
+        if not bad.any():
+            shrunk = sorted({int(i) for i in np.argwhere(factor < 1)[:, 0]})
+            info = {"method": "waypoints within position limits", "shrunk_knots": shrunk}
+            return hermite_path(name, knots, scaled, description, info=info)
+        knot_bad = np.zeros(factor.shape, bool)
+        knot_bad[:-1] |= bad
+        knot_bad[1:] |= bad
+        factor[knot_bad] = np.where(factor[knot_bad] > 2.0**-12, factor[knot_bad] / 2, 0.0)
+    raise ValueError(  # unreachable while the waypoints are inside (see the docstring)
+        f"joint path {name!r}: no spline inside the position limits found"
     )
+
+
+def _position_bounds(name: str, limits, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lower, upper = (
+        (limits.lower, limits.upper) if hasattr(limits, "lower") else (limits[0], limits[1])
+    )
+    n = q.shape[1]
+    lower, upper = (np.broadcast_to(np.asarray(b, float), (n,)) for b in (lower, upper))
+    out = np.argwhere((q < lower - POSITION_TOL) | (q > upper + POSITION_TOL))
+    if out.size:
+        i, j = out[0]
+        raise ValueError(
+            f"joint path {name!r}: waypoint {i} is outside the position limits of joint "
+            f"{j + 1}: {q[i, j]:.6g} not in [{lower[j]:.6g}, {upper[j]:.6g}]"
+        )
+    return lower, upper
+
+
+def _overshoot(coeffs: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Largest excess over [lower, upper] per interval and joint (<= 0 inside): exact, from
+    each interval polynomial's values at t = 0, 1 and at the real roots of its derivative."""
+    m1, deg1, n = coeffs.shape
+    out = np.empty((m1, n))
+    for i in range(m1):
+        for j in range(n):
+            c = coeffs[i, :, j]
+            roots = np.polynomial.polynomial.polyroots(np.arange(1, deg1) * c[1:])
+            t = np.concatenate([[0.0, 1.0], roots.real[abs(roots.imag) < 1e-9]])
+            v = np.polynomial.polynomial.polyval(np.clip(t, 0.0, 1.0), c)
+            out[i, j] = max(v.max() - upper[j], lower[j] - v.min())
+    return out
+
+
+def _septic_data(knots: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+    """q and its first three s-derivatives at the knots of a piecewise polynomial
+    (coefficients in t per interval; the last knot from the last interval's end)."""
+    h = np.diff(knots)
+    m1, deg1, n = coeffs.shape
+    data = np.empty((m1 + 1, 4, n))
+    for r in range(4):
+        scale = math.factorial(r) / h[:, None] ** r
+        data[:-1, r] = coeffs[:, r] * scale
+        ends = sum(math.perm(lv, r) * coeffs[-1, lv] for lv in range(r, deg1))
+        data[-1, r] = ends / h[-1] ** r
+    return data
 
 
 def _check_waypoints(name: str, waypoints) -> np.ndarray:
@@ -290,10 +395,60 @@ def numerical_ik_path(
     value of J falls below ``min_singular`` times the largest (a singular pose).
     """
     q0 = _check_ik_inputs(robot, path, q_start, grid)
-    fun = _IKFunctions(robot, path, substeps)
-    s_grid = np.linspace(0.0, 1.0, grid)
+    q, s = ca.SX.sym("q", robot.n), ca.SX.sym("s")
+    x, r = robot.fk_fun(q), ca.vec(path.r(s))
+    task = IKTask(q, s, r - x, ca.jacobian(x, q), ca.jacobian(r, s))
     where = f"{path.source}: numerical IK of {path.name!r} on {robot.name!r}"
-    nodes, iters = np.empty((grid, robot.n)), []
+    about = f"{path.name} by numerical IK on {robot.name}"
+    return ik_path(
+        task,
+        q0,
+        f"{path.name} (numerical IK)",
+        about,
+        where,
+        grid=grid,
+        tol=tol,
+        substeps=substeps,
+        min_singular=min_singular,
+        max_iter=max_iter,
+        tool_point=path.r,
+    )
+
+
+@dataclass
+class IKTask:
+    """An IK problem along s: the residual e(q, s) (zero on the solution), the task Jacobian
+    J(q) (d(task)/dq, so that Newton steps by J^+ e) and the task rate v(s) (J q' = v along
+    the solution). Position IK: e = r(s) - fk(q), J = dfk/dq, v = r'(s); pose IK adds the
+    orientation rows (:mod:`spctom_casadi.model.pose_path`). SX in the symbols q and s."""
+
+    q: ca.SX
+    s: ca.SX
+    residual: ca.SX
+    jacobian: ca.SX
+    rate: ca.SX
+
+
+def ik_path(
+    task: IKTask,
+    q0: np.ndarray,
+    name: str,
+    description: str,
+    where: str,
+    *,
+    grid: int = 401,
+    tol: float = 1e-12,
+    substeps: int = 16,
+    min_singular: float = 1e-6,
+    max_iter: int = 50,
+    tool_point: Callable[[ca.SX], ca.SX] | None = None,
+) -> PiecewisePath:
+    """The septic Hermite JointPath of the IK flow of ``task`` from ``q0`` (the engine of
+    :func:`numerical_ik_path`, whose docstring says how it works); ``where`` starts every
+    error message; ``tool_point``: the target r(s), kept for tool-speed limits."""
+    fun = _IKFunctions(task, substeps)
+    s_grid = np.linspace(0.0, 1.0, grid)
+    nodes, iters = np.empty((grid, q0.size)), []
     q = q0
     for i, s in enumerate(s_grid):
         if i:
@@ -303,8 +458,7 @@ def numerical_ik_path(
     d1, d2, d3 = (np.asarray(x).T for x in fun.derivs.map(grid)(nodes.T, s_grid))
     info = dict(method="numerical IK", grid=grid, newton_iterations=max(iters))
     data = np.stack([nodes, d1, d2, d3], 1)
-    about = f"{path.name} by numerical IK on {robot.name}"
-    return hermite_path(f"{path.name} (numerical IK)", s_grid, data, about, info)
+    return hermite_path(name, s_grid, data, description, info, tool_point)
 
 
 def _check_ik_inputs(robot: Robot, path: Path, q_start, grid: int) -> np.ndarray:
@@ -321,19 +475,17 @@ def _check_ik_inputs(robot: Robot, path: Path, q_start, grid: int) -> np.ndarray
 
 
 class _IKFunctions:
-    """CasADi Functions of the IK flow: fk and J, r(s), the flow's derivatives, an RK4 step."""
+    """CasADi Functions of the IK flow: residual and J, the flow's derivatives, an RK4 step.
 
-    def __init__(self, robot: Robot, path: Path, substeps: int) -> None:
-        n = robot.n
-        q, s, h = ca.SX.sym("q", n), ca.SX.sym("s"), ca.SX.sym("h")
-        x = robot.fk_fun(q)
-        J = ca.jacobian(x, q)
-        r = ca.vec(path.r(s))
-        rate = ca.jacobian(r, s)
-        flow = ca.solve(J, rate) if n == 3 else ca.mtimes(J.T, ca.solve(ca.mtimes(J, J.T), rate))
+    The flow is ``q' = J^-1 v`` for a square J, else the minimum-norm ``J^T (J J^T)^-1 v``.
+    """
+
+    def __init__(self, task: IKTask, substeps: int) -> None:
+        q, s, h, J = task.q, task.s, ca.SX.sym("h"), task.jacobian
+        square = J.shape[0] == J.shape[1]
+        flow = ca.solve(J, task.rate) if square else ca.mtimes(J.T, ca.solve(J @ J.T, task.rate))
         F = ca.Function("flow", [q, s], [flow])
-        self.fk_jac = ca.Function("fk_jac", [q], [x, J])
-        self.r = ca.Function("r", [s], [r])
+        self.res_jac = ca.Function("res_jac", [q, s], [task.residual, J])
         self.derivs = self._taylor(F, q, s)
         y, dt = q, h / substeps
         for i in range(substeps):
@@ -371,25 +523,24 @@ def _newton(
     min_singular: float,
     where: str,
 ) -> tuple[np.ndarray, int]:
-    """Minimum-norm Gauss-Newton with backtracking on fk(q) = r(s); checks J at the end."""
-    target = np.asarray(fun.r(s)).ravel()
+    """Minimum-norm Gauss-Newton with backtracking on e(q, s) = 0; checks J at the end."""
     if not np.all(np.isfinite(q)):
         raise PathError(
             f"{where} fails at s = {s:.6f}: the predictor diverged (a singular pose "
             "between the nodes?)"
         )
-    res, J = _residual(fun, q, target)
+    res, J = _residual(fun, q, s)
     steps = 0
     while steps <= max_iter:
         steps += 1
         polish = np.linalg.norm(res) <= tol  # one more full step past tol, kept if it helps
-        q, res, J, moved = _gauss_newton_step(fun, q, res, J, target, 1.0 if polish else 1e-6)
+        q, res, J, moved = _gauss_newton_step(fun, q, res, J, s, 1.0 if polish else 1e-6)
         if polish or not moved:
             break
     sv = np.linalg.svd(J, compute_uv=False)
     if not np.linalg.norm(res) <= tol:
         raise PathError(
-            f"{where} fails at s = {s:.6f}: Newton stalls at |fk(q) - r| = "
+            f"{where} fails at s = {s:.6f}: Newton stalls at |residual| = "
             f"{np.linalg.norm(res):.3g} > {tol:g}: out of reach, or a singular pose "
             f"(singular values of J there: {sv[-1]:.3g} to {sv[0]:.3g})"
         )
@@ -401,18 +552,18 @@ def _newton(
     return q, steps
 
 
-def _gauss_newton_step(fun: _IKFunctions, q, res, J, target, smallest: float):
+def _gauss_newton_step(fun: _IKFunctions, q, res, J, s: float, smallest: float):
     """The minimum-norm step J^+ res, halved down to ``smallest`` until |res| decreases."""
     dq = np.linalg.lstsq(J, res, rcond=None)[0]  # minimum-norm when n > 3
     step = 1.0
     while step >= smallest:
-        res_new, J_new = _residual(fun, q + step * dq, target)
+        res_new, J_new = _residual(fun, q + step * dq, s)
         if np.linalg.norm(res_new) < np.linalg.norm(res):
             return q + step * dq, res_new, J_new, True
         step /= 2
     return q, res, J, False
 
 
-def _residual(fun: _IKFunctions, q: np.ndarray, target: np.ndarray):
-    x, J = fun.fk_jac(q)
-    return target - np.asarray(x).ravel(), np.asarray(J)
+def _residual(fun: _IKFunctions, q: np.ndarray, s: float):
+    res, J = fun.res_jac(q, s)
+    return np.asarray(res).ravel(), np.asarray(J)

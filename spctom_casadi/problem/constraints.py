@@ -8,7 +8,9 @@ Second-order rows (torque (2.37), joint velocity and joint acceleration), per ro
   otherwise, and only then are the rows linear in x = sd^2, as the PCTOM and VLC need);
 - joint acceleration ``qdd = q' sdd + q'' sd^2``: P = q', Q = q'', R = 0;
 - joint velocity ``|q' sd| <= v``, squared to stay linear in x = sd^2: P = 0, Q = q'^2,
-  R = 0, bounds [-v^2, v^2].
+  R = 0, bounds [-v^2, v^2];
+- tool speed ``|r' sd| <= v_tool`` (r the tool point), squared likewise: one row, P = 0,
+  Q = |r'|^2, R = 0, bounds [-v_tool^2, v_tool^2].
 
 Third-order rows (torque rate (2.31) and joint jerk), per row r::
 
@@ -71,6 +73,16 @@ def _joint_jerk(co, zero):
     return co.dq, 3 * co.ddq, co.dddq, zero, zero, zero
 
 
+def _tool_speed(co, zero):
+    """|dr/ds sd| <= v squared (one row): P = 0, Q = |dr/ds|^2, R = S = 0, linear in x = sd^2."""
+    if isinstance(co.dr, ca.SX):
+        speed2 = ca.sumsqr(co.dr)
+        return speed2 * 0, speed2, speed2 * 0, speed2 * 0
+    speed2 = np.sum(co.dr**2, axis=1, keepdims=True)
+    none = np.zeros_like(speed2)
+    return none, speed2, none, none
+
+
 # Per kind of limit (limits.KINDS): its row coefficients, (P, Q, R, S) for order 2 or
 # (a, b, c, d, e, f) for order 3, and the power its bound is raised to in the row.
 ROW_FORMULAS = {
@@ -79,6 +91,7 @@ ROW_FORMULAS = {
     "joint_acceleration": (_joint_acceleration, 1),
     "joint_velocity": (_joint_velocity, 2),  # |q' sd| <= v squared: linear in x = sd^2
     "joint_jerk": (_joint_jerk, 1),
+    "tool_speed": (_tool_speed, 2),
 }
 
 
@@ -92,7 +105,7 @@ def row_bounds(limits: Limits, order: int) -> tuple[np.ndarray, np.ndarray, tupl
         k_lo, k_hi = kind.bounds(limits)
         lo.append(-(np.abs(k_lo) ** power) if power != 1 else k_lo)
         hi.append(k_hi**power)
-        names += [kind.name] * limits.n
+        names += [kind.name] * kind.rows(limits.n)
     if not lo:
         return np.zeros(0), np.zeros(0), ()
     return np.concatenate(lo), np.concatenate(hi), tuple(names)

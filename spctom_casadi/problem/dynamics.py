@@ -20,6 +20,7 @@ import numpy as np
 
 from spctom_casadi.errors import ModelFileError, PathError
 from spctom_casadi.model.branches import Touch, find_touches, signed_root
+from spctom_casadi.model.joint_limits import POSITION_GRID, check_positions
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
@@ -46,11 +47,14 @@ class Coefficients:
     Fc: np.ndarray | None = None  # planned Coulomb friction, coulomb sign(q') (None: zero)
     Fv: np.ndarray | None = None  # planned viscous friction, viscous q': torque Fv sd
     dFv: np.ndarray | None = None  # its s-derivative, viscous q''
+    dr: np.ndarray | None = None  # tool point velocity per unit s, dr/ds (len(s), 3) [m]
 
     def __post_init__(self) -> None:
         for name in ("Fc", "Fv", "dFv"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros_like(self.A))
+        if self.dr is None:
+            self.dr = np.zeros((self.A.shape[0], 3))
 
     def slice(self, index) -> Coefficients:
         """The same quantities at the grid points ``index`` (a slice or an index array)."""
@@ -86,6 +90,11 @@ class PathDynamics:
     with sd > 0 the Coulomb torque is ``coulomb sign(q')`` and the viscous one ``viscous q'
     sd``; the PCTOM and the VLC cannot take the viscous term (it is linear in sd, not in
     sd^2) and say so; the transcription can.
+
+    ``check_position_limits``: q(s) must stay within the robot's joint position limits
+    (``robot.limits``, e.g. a URDF's lower/upper), checked on a dense s grid before anything
+    is planned (:func:`~spctom_casadi.model.joint_limits.check_positions`: PathError naming the
+    joint, the s and the excess); False plans regardless.
     """
 
     def __init__(
@@ -95,6 +104,7 @@ class PathDynamics:
         branch: str | None = None,
         max_joint_rate: float = 1e3,
         plan_friction: bool = False,
+        check_position_limits: bool = True,
     ) -> None:
         self.robot, self.path = robot, path
         self.branch = branch or path.branch or robot.default_branch
@@ -110,13 +120,15 @@ class PathDynamics:
         if plan_friction and robot.friction is None:
             raise ValueError(f"robot {robot.name!r} has no friction parameters to plan with")
         self.plan_friction = plan_friction
-        exprs = self._expressions(self.q_expr)
+        exprs = self._expressions(self.q_expr) + [self._tool_velocity()]
         self.function = ca.Function(
-            "path_dynamics", [self.s], exprs, ["s"], list(FIELDS), {"cse": True}
+            "path_dynamics", [self.s], exprs, ["s"], [*FIELDS, "dr"], {"cse": True}
         )
         self._mapped: dict[int, ca.Function] = {}
         self._check_joint_rates(max_joint_rate)
         check_model_on_path(self)
+        if check_position_limits and robot.limits is not None and robot.limits.has_position:
+            self._check_positions()
 
     def _joint_path(self) -> ca.SX:
         if isinstance(self.path, JointPath):
@@ -131,18 +143,18 @@ class PathDynamics:
         r = self.path.r(self.s)
         elbow = self.robot.elbow
         if elbow is None:
-            if self.robot.ik is None:
+            if not self.robot.has_ik:
                 raise ValueError(
                     f"robot {self.robot.name!r} has no inverse kinematics for the Cartesian "
                     f"path {self.path.name!r}: give a JointPath, or build one with "
                     "spctom_casadi.model.joint_path.numerical_ik_path"
                 )
-            return ca.vec(self.robot.ik(r, self.branch))
+            return ca.vec(self.robot.inverse_kinematics(r, self.branch))
         source = f"{self.path.source} ({self.path.name} on {self.robot.name})"
         h = elbow.radicand(r)
         self.touches = find_touches(h, self.s, source=source)
         root = signed_root(h, self.s, elbow.branch_sign(self.branch), self.touches)
-        return ca.vec(elbow.solve(r, self.branch, root))
+        return ca.vec(self.robot.inverse_kinematics(r, self.branch, root))
 
     def _expressions(self, q: ca.SX) -> list[ca.SX]:
         s, rob = self.s, self.robot
@@ -158,6 +170,21 @@ class PathDynamics:
         d = ca.jacobian(G, s)
         fc, fv = self._friction()
         return [q, dq, ddq, dddq, A, B, G, A, b, c, d, fc * ca.sign(dq), fv * dq, fv * ddq]
+
+    def _tool_velocity(self) -> ca.SX:
+        """dr/ds of the tool point (the tool-speed rows): the Cartesian path's r(s), a joint
+        path's own ``tool_point`` (pose and IK paths: their target r(s)), else fk(q(s));
+        ``has_tool_point`` says whether there is one (zeros if not)."""
+        if not isinstance(self.path, JointPath):
+            point = ca.vec(self.path.r(self.s))
+        elif self.path.tool_point is not None:
+            point = ca.vec(self.path.tool_point(self.s))
+        elif self.robot.fk_fun is not None:
+            point = self.robot.fk_fun(self.q_expr)
+        else:
+            point = None
+        self.has_tool_point = point is not None
+        return ca.SX.zeros(3) if point is None else ca.jacobian(point, self.s)
 
     def _friction(self) -> tuple[ca.DM, ca.DM]:
         if not self.plan_friction:
@@ -190,6 +217,12 @@ class PathDynamics:
                 f" > {bound:g}): a singular pose?"
             )
 
+    def _check_positions(self) -> None:
+        grid = np.linspace(0.0, 1.0, POSITION_GRID)
+        q = np.asarray(ca.Function("q", [self.s], [self.q_expr]).map(grid.size)(grid)).T
+        where = f"{self.path.source}: path {self.path.name!r} on robot {self.robot.name!r}"
+        check_positions(self.robot.limits, grid, q, where)
+
     def evaluate(self, s_grid) -> Coefficients:
         """Every path quantity on the grid ``s_grid`` by one mapped CasADi call."""
         s_grid = np.asarray(s_grid, dtype=float).ravel()
@@ -201,7 +234,9 @@ class PathDynamics:
         if N not in self._mapped:
             self._mapped[N] = self.function.map(N)
         out = self._mapped[N](s_grid)
-        arrays = {k: np.asarray(v).T.reshape(N, self.n) for k, v in zip(FIELDS, out, strict=True)}
+        arrays = {
+            k: np.asarray(v).T.reshape(N, -1) for k, v in zip([*FIELDS, "dr"], out, strict=True)
+        }
         return Coefficients(s=s_grid, **arrays)
 
     def at(self, s: float) -> Coefficients:

@@ -21,7 +21,9 @@ class LimitKind:
     ``fields``: the :class:`Limits` fields, (min, max) or (max,) for a symmetric bound.
     ``sampled``: the :class:`~spctom_casadi.trajectory.Samples` attribute the dense check
     compares. ``label``, ``units``: for plots and messages. ``file_key``: the key of a limits
-    file (None: read by the file's own rules, as torque and the jerk sets are).
+    file (None: read by the file's own rules, as torque and the jerk sets are). ``per_joint``:
+    one row per joint (a vector field), or one row for the whole arm (a scalar field, as the
+    tool speed).
     """
 
     name: str
@@ -31,6 +33,11 @@ class LimitKind:
     label: str
     units: str
     file_key: str | None = None
+    per_joint: bool = True
+
+    def rows(self, n: int) -> int:
+        """How many rows (and ratios per sample) the kind has on an n-joint robot."""
+        return n if self.per_joint else 1
 
     def present(self, limits: Limits) -> bool:
         return getattr(limits, self.fields[-1]) is not None
@@ -39,7 +46,7 @@ class LimitKind:
         """(lo, hi) per joint."""
         if len(self.fields) == 2:
             return getattr(limits, self.fields[0]), getattr(limits, self.fields[1])
-        hi = getattr(limits, self.fields[0])
+        hi = np.atleast_1d(getattr(limits, self.fields[0]))
         return -hi, hi
 
     @property
@@ -61,9 +68,19 @@ KINDS = (
     ),
     LimitKind("joint_velocity", 2, ("velocity_max",), "qd", "joint velocity", "rad/s", "velocity"),
     LimitKind("joint_jerk", 3, ("joint_jerk_max",), "qddd", "joint jerk", "rad/s³", "joint_jerk"),
+    LimitKind(
+        "tool_speed",
+        2,
+        ("tool_speed_max",),
+        "tool_speed",
+        "tool speed",
+        "m/s",
+        "tool_speed",
+        per_joint=False,
+    ),
 )
 KIND = {k.name: k for k in KINDS}
-JOINT_KINDS = tuple(k for k in KINDS if k.symmetric)  # optional |x| <= max per joint
+JOINT_KINDS = tuple(k for k in KINDS if k.symmetric and k.per_joint)  # |x| <= max per joint
 
 
 def _vector(values, n: int | None, what: str, source: str) -> np.ndarray:
@@ -91,6 +108,7 @@ class Limits:
     velocity_max: np.ndarray | None = None  # |qd| [rad/s], optional (KINDS)
     acceleration_max: np.ndarray | None = None  # |qdd| [rad/s^2], optional
     joint_jerk_max: np.ndarray | None = None  # |qddd| [rad/s^3], optional
+    tool_speed_max: float | None = None  # |dr/dt| of the tool point [m/s], optional
 
     @classmethod
     def symmetric(
@@ -116,6 +134,9 @@ class Limits:
                 raise ValueError(
                     f"{source}: {what} needs {n} positive finite entries, got {v.tolist()}"
                 )
+        v = self.tool_speed_max
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{source}: tool_speed_max must be positive and finite, got {v!r}")
         return self
 
     @property
@@ -164,6 +185,10 @@ class Limits:
             acceleration_max=arr(acceleration),
             joint_jerk_max=arr(jerk),
         ).validated()
+
+    def with_tool_speed(self, speed: float | None) -> Limits:
+        """The same limits plus |tool point velocity| <= speed [m/s] (None: without)."""
+        return replace(self, tool_speed_max=None if speed is None else float(speed)).validated()
 
     def scale_jerk(self, factor: float) -> Limits:
         """Jerk limits multiplied by ``factor`` (the convergence study)."""
