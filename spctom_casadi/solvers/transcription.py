@@ -20,6 +20,8 @@ raised to the measured excess and the NLP re-solved warm (at most ``max_backoffs
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import time
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -36,6 +38,7 @@ from spctom_casadi.problem.constraints import (
 )
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.trajectory import Trajectory
 
 FAIL_STATUS = {
@@ -43,6 +46,34 @@ FAIL_STATUS = {
     "User_Requested_Stop": Status.INTERRUPTED,
 }
 DENSE_PER_INTERVAL = 8
+
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "print_time": False,
+    "ipopt.tol": 1e-9,
+    "ipopt.max_iter": 3000,
+    "ipopt.sb": "yes",
+    "ipopt.mu_strategy": "adaptive",
+    # MUMPS without its scaling, QAMD ordering, pivot tolerance 1e-8: the KKT rows are
+    # normalized already; Ipopt's own time per iteration 7.7 -> 5.2 ms on the elbow (issue
+    # 13), same iterations and T on benchmarks/robustness.py --quick.
+    "ipopt.mumps_scaling": 0,
+    "ipopt.mumps_permuting_scaling": 0,
+    "ipopt.mumps_pivot_order": 2,
+    "ipopt.mumps_pivtol": 1e-8,
+}
+# A re-solve from the last solution and its multipliers (same limits: 1 iteration; jerk
+# limits x0.8 ... x1.2: 14-23 instead of 47-61 cold; without the multipliers the re-solve is
+# erratic). The pushes off the bounds are tiny: the start is already interior and optimal.
+WARM_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_bound_frac": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_frac": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.mu_init": 1e-6,
+}
 
 
 def coefficient_function(
@@ -163,9 +194,15 @@ class Transcription:
         coefficients: str = "spline",
         ipopt_options: dict | None = None,
         limits: Limits | None = None,
+        compile="auto",
     ) -> None:
         """``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
-        time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py)."""
+        time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
+
+        ``compile``: the NLP functions as cached compiled C (:mod:`.compiled`): ``"auto"``
+        loads the cached library, else solves on the CasADi virtual machine and compiles in
+        the background for the next run; ``True`` compiles now (seconds); ``False`` never.
+        ``info["nlp_code"]`` of every result says which ran."""
         if intervals < 4:
             raise ValueError(f"need at least 4 intervals, got {intervals}")
         t0 = time.perf_counter()
@@ -178,10 +215,11 @@ class Transcription:
         K = coefficient_function(dynamics, self.template, coefficients)
         r2, r3 = K.size_out(0)[0], K.size_out(1)[0]
         self._r = (r2, r3)
-        self._build(_interval_function(K, r2, r3, fractions), ipopt_options or {})
+        interval = _interval_function(K, r2, r3, fractions)
+        self._build(interval, ipopt_options or {}, compile, coefficients)
         self.build_seconds = time.perf_counter() - t0
 
-    def _build(self, interval: ca.Function, options: dict) -> None:
+    def _build(self, interval: ca.Function, options: dict, compile, coefficients: str) -> None:
         N, (r2, r3) = self.N, self._r
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 1)  # mid2, rng2, mid3, rng3, margin
@@ -196,15 +234,46 @@ class Transcription:
         self._ng = (3 * N + N - 1, torque.numel(), jerk.numel())
         self.w, self.p, self.g = w, p, g  # kept for derivative checks
         self.constraints = ca.Function("g", [w, p], [g])
-        opts = {
-            "ipopt.print_level": 0,
-            "print_time": False,
-            "ipopt.tol": 1e-9,
-            "ipopt.max_iter": 3000,
-            "ipopt.sb": "yes",
-            "ipopt.mu_strategy": "adaptive",
-        } | options
-        self.solver = ca.nlpsol("spctom", "ipopt", {"x": w, "p": p, "f": ca.sum2(H), "g": g}, opts)
+        self._options = IPOPT_OPTIONS | options
+        nlp = {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+        self._source = NlpSource(
+            nlp, self._code_description(options, coefficients), interval, compile
+        )
+        self.solver = self._source.solver("spctom", self._options)
+        self._warm_solver: ca.Function | None = None
+        self._multipliers: tuple | None = None
+
+    def _code_description(self, options: dict, coefficients: str) -> str:
+        """What defines the generated C besides the interval Function: the grid, the
+        CasADi-level options, and the source of the code that assembles the NLP."""
+        dyn = self.dynamics
+        casadi_opts = {k: v for k, v in sorted(options.items()) if not k.startswith("ipopt.")}
+        code = "".join(inspect.getsource(f) for f in (Transcription._build, _Layout))
+        return (
+            f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}_{'-'.join(self.kinds)}"
+            f"_{coefficients}_{casadi_opts}_{hashlib.sha256(code.encode()).hexdigest()[:12]}"
+        )
+
+    def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
+        """One Ipopt call; ``warm`` starts from the stored multipliers of the last call (a
+        warm start that fails is redone cold from the same point)."""
+        lbx, ubx, lbg, ubg = bounds
+        args = {"x0": w0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        solver = self.solver
+        if warm and self._multipliers is not None:
+            if self._warm_solver is None:
+                self._warm_solver = self._source.solver("spctom_warm", self._options | WARM_OPTIONS)
+            lam_x, lam_g = self._multipliers
+            sol = self._warm_solver(**args, lam_x0=lam_x, lam_g0=lam_g)
+            solver = self._warm_solver
+            if not solver.stats()["success"]:
+                solver = self.solver
+                sol = solver(**args)
+        else:
+            sol = solver(**args)
+        self._stats = solver.stats()
+        self._multipliers = (sol["lam_x"], sol["lam_g"])
+        return sol
 
     def _bounds(self, t_max: float):
         N, lay = self.N, self.layout
@@ -252,12 +321,11 @@ class Transcription:
         if max_time is not None:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
         lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
-        iterations = 0
+        iterations, warm = 0, guess is None
         for attempt in range(max_backoffs + 1):
-            sol = self.solver(
-                x0=w0, p=self.parameters(limits, margin), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
-            )
-            stats = self.solver.stats()
+            bounds = (lbx, ubx, lbg, ubg)
+            sol = self._solve_nlp(w0, self.parameters(limits, margin), bounds, warm)
+            stats, warm = self._stats, True
             iterations += int(stats["iter_count"])
             info = self._info(stats, iterations, margin, attempt, time.perf_counter() - t0)
             if not stats["success"]:
@@ -293,6 +361,7 @@ class Transcription:
             "backoff_solves": attempt,
             "build_seconds": self.build_seconds,
             "solve_seconds": seconds,
+            "nlp_code": self._source.how,
         }
 
     def initial_point(self, guess: Trajectory) -> np.ndarray:
