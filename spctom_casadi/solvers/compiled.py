@@ -1,19 +1,22 @@
-"""Compiled C code of the transcription's NLP functions, cached as a shared library.
+"""Compiled C code of CasADi Functions (the NLP's, the path dynamics'), cached as libraries.
 
-The CasADi virtual machine spends ~12 ms per Ipopt iteration in the constraint Jacobian and
-the Hessian of the Lagrangian of the elbow NLP at N = 200; the same functions generated as C
-and compiled take ~2.5 ms (benchmarks/bench_speed.py). Compiling costs seconds (gcc on ~5 MB
-of C), so the library is built once and kept in a user cache folder,
+The CasADi virtual machine spends most of an Ipopt iteration of the elbow NLP (N = 200) in the
+constraint Jacobian and the Hessian of the Lagrangian, and ~0.3 ms per s-point in the exact
+path coefficients of a 6-axis arm; the same Functions generated as C and compiled are 3-5x
+(NLP) and ~25x (coefficients) faster (benchmarks/bench_speed.py). Compiling costs seconds (gcc
+on 0.4-6 MB of C), so a library is built once and kept in a user cache folder,
 ``$XDG_CACHE_HOME/spctom_casadi`` (else ``~/.cache/spctom_casadi``), named by a key that
-hashes everything that defines the generated code (the caller's description: robot, path, N,
-limit kinds; the serialized CasADi Function; the CasADi version; this module's format).
+hashes everything that defines the generated code: the caller's description (robot, path, N,
+limit kinds, the source of the code that assembles the NLP), the serialized CasADi Function
+(which holds the path and the coefficient data), the CasADi version, the compiler flags and
+this module's format.
 
-Modes (``compile=`` of :class:`~spctom_casadi.solvers.transcription.Transcription`):
+Modes (``compile=`` of :class:`~spctom_casadi.solvers.transcription.Transcription` and
+:class:`~spctom_casadi.problem.dynamics.PathDynamics`):
 
-- ``"auto"`` (default): load the cached library if it exists; otherwise solve with the
-  virtual machine now and compile in the background (a detached gcc, one at a time per
-  process), so the next run of the same problem loads it. A first run pays ~0.3 s for writing
-  the C, never the compile itself.
+- ``"auto"`` (default): load the cached library if it exists; otherwise run on the virtual
+  machine now and compile in the background (a detached gcc), so the next run of the same
+  problem loads it. A first run pays only for writing the C (0.1-0.4 s), never the compile.
 - ``True``: compile now if not cached (seconds), then load.
 - ``False``: the virtual machine only.
 
@@ -21,15 +24,18 @@ Modes (``compile=`` of :class:`~spctom_casadi.solvers.transcription.Transcriptio
 Without a C compiler (``$CC``, ``gcc`` or ``cc`` on PATH) every mode falls back to the
 virtual machine and says so once (a RuntimeWarning).
 
-Concurrency: a library is written under a temporary name and renamed into place (atomic on
+Concurrency: a library is compiled under a temporary name and renamed into place (atomic on
 one file system), so two processes building the same key at once never load a half-written
-file; the loser's rename simply replaces an identical library.
+file (the second rename replaces an identical library). Background compiles are serialized by
+a lock file in the cache folder (``flock``, where present): one gcc at a time, however many
+processes ask, and a key finished meanwhile is not compiled again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -39,15 +45,16 @@ from pathlib import Path
 import casadi as ca
 
 FORMAT = "1"  # bump when the way the code is generated or compiled changes
-CFLAGS = ("-O1", "-fPIC", "-shared")  # -O1: ~4 s of gcc, within 10 % of -O3 at run time
+CFLAGS = ("-O1", "-fPIC", "-shared")  # -O1: gcc 2-3x faster than -O2/-O3, same speed here
 NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_grad", "nlp_jac_g", "nlp_hess_l")
+VM, COMPILED = "virtual machine", "compiled"
 
 _warned = False
-_background: subprocess.Popen | None = None
+_background: list[subprocess.Popen] = []  # detached compiles started by this process
 
 
 def cache_dir() -> Path:
-    """The user cache folder of compiled libraries (created on first use)."""
+    """The user cache folder of compiled libraries."""
     root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(root) / "spctom_casadi"
 
@@ -64,8 +71,8 @@ def compiler() -> str | None:
     if cc is None and not _warned:
         _warned = True
         warnings.warn(
-            "spctom_casadi: no C compiler found ($CC, gcc, cc): the NLP runs on the CasADi "
-            "virtual machine (correct, several times slower per Ipopt iteration)",
+            "spctom_casadi: no C compiler found ($CC, gcc, cc): running on the CasADi "
+            "virtual machine (the same results, several times slower)",
             RuntimeWarning,
             stacklevel=3,
         )
@@ -88,45 +95,35 @@ def cached_library(key: str) -> Path | None:
     return path if path.is_file() else None
 
 
-def _write_source(solver: ca.Function, folder: Path, name: str) -> Path:
-    """C of the solver's oracle and its derivative functions (what nlpsol loads from a .so)."""
-    gen = ca.CodeGenerator(f"{name}.c")
-    gen.add(solver.oracle())
-    for fn in NLP_FUNCTIONS:
-        gen.add(solver.get_function(fn))
+def wait_for_background(timeout: float | None = None) -> None:
+    """Wait for the background compiles this process started (benchmarks, tests)."""
+    for job in _background:
+        job.wait(timeout)
+
+
+def _write_source(functions: list[ca.Function], folder: Path) -> Path:
+    gen = ca.CodeGenerator("spctom_code.c")
+    for fn in functions:
+        gen.add(fn)
     gen.generate(str(folder) + os.sep)
-    return folder / f"{name}.c"
+    return folder / "spctom_code.c"
 
 
-def _compile_command(cc: str, source: Path, key: str) -> tuple[list[str], Path, Path]:
-    """gcc into a temporary name, then an atomic rename to the key's library."""
-    final = cache_dir() / f"{key}.so"
-    tmp = final.with_name(f".{key}.{os.getpid()}.{os.urandom(4).hex()}.so")
-    return [cc, *CFLAGS, "-o", str(tmp), str(source)], tmp, final
-
-
-def build_library(solver: ca.Function, key: str, background: bool) -> Path | None:
-    """Generate and compile the library of ``key``; with ``background``, return None at once
-    and let a detached shell finish (skipped while this process has one running)."""
-    global _background
+def build_library(functions: list[ca.Function], key: str, background: bool) -> Path | None:
+    """Generate the C of ``functions`` and compile it as the library of ``key``; with
+    ``background``, return None at once and let a detached, serialized shell compile."""
     cc = compiler()
     if cc is None:
         return None
-    if background and _background is not None and _background.poll() is None:
-        return None
-    cache_dir().mkdir(parents=True, exist_ok=True)
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="spctom_cc_"))
-    name = "spctom_nlp"
-    source = _write_source(solver, work, name)
-    cmd, tmp, final = _compile_command(cc, source, key)
+    source = _write_source(functions, work)
+    final = folder / f"{key}.so"
+    tmp = folder / f".{key}.{os.getpid()}.{os.urandom(4).hex()}.so"
+    cmd = [cc, *CFLAGS, "-o", str(tmp), str(source)]
     if background:
-        script = f'{_quote(cmd)} && mv -f "{tmp}" "{final}"; rm -rf "{work}" "{tmp}" 2>/dev/null'
-        _background = subprocess.Popen(
-            ["sh", "-c", script],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
+        _start_background(cmd, tmp, final, work)
         return None
     try:
         subprocess.run(cmd, check=True, capture_output=True)
@@ -137,49 +134,78 @@ def build_library(solver: ca.Function, key: str, background: bool) -> Path | Non
     return final
 
 
-def _quote(cmd: list[str]) -> str:
-    import shlex
+def _start_background(cmd: list[str], tmp: Path, final: Path, work: Path) -> None:
+    q = shlex.quote
+    job = (
+        f"[ -f {q(str(final))} ] || {{ {shlex.join(cmd)} && mv -f {q(str(tmp))} "
+        f"{q(str(final))}; }}; rm -rf {q(str(work))} {q(str(tmp))}"
+    )
+    lock = shutil.which("flock")
+    argv = ["sh", "-c", job]
+    if lock:
+        argv = [lock, str(final.parent / ".compile.lock"), *argv]
+    _background.append(
+        subprocess.Popen(
+            argv,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,  # outlives this process: the next run loads the library
+        )
+    )
 
-    return " ".join(shlex.quote(c) for c in cmd)
+
+def check_mode(mode) -> None:
+    if mode not in ("auto", True, False):
+        raise ValueError(f"compile must be 'auto', True or False, got {mode!r}")
+
+
+def compiled_function(fn: ca.Function, description: str, mode="auto") -> tuple[ca.Function, str]:
+    """``fn`` as compiled code from the cache (or compiled now / in the background, per
+    ``mode``), else ``fn`` itself on the virtual machine; and which of the two it is."""
+    check_mode(mode)
+    if mode is False or disabled():
+        return fn, VM
+    key = library_key(description, fn)
+    lib = cached_library(key) or build_library([fn], key, background=(mode == "auto"))
+    if lib is None:
+        return fn, VM
+    return ca.external(fn.name(), str(lib)), COMPILED
 
 
 class NlpSource:
-    """Where Ipopt solvers of one NLP come from: the cached compiled library, or the CasADi
-    expressions on the virtual machine (compiled now or in the background, per ``mode``).
+    """Where the Ipopt solvers of one NLP come from: the cached compiled library, or the
+    CasADi expressions on the virtual machine (compiled now or in the background, per
+    ``mode``).
 
-    ``nlp``: the nlpsol dict (x, p, f, g); ``description`` and ``key_function``: what
-    defines the generated code (see :func:`library_key`); solvers with different Ipopt
-    options (a cold and a warm-start one) share the library.
+    ``nlp``: the nlpsol dict (x, p, f, g); ``description`` and ``key_function``: what defines
+    the generated code (see :func:`library_key`). Solvers with different Ipopt options (a
+    cold and a warm-start one) share the library.
     """
 
     def __init__(self, nlp: dict, description: str, key_function: ca.Function, mode) -> None:
-        if mode not in ("auto", True, False):
-            raise ValueError(f"compile must be 'auto', True or False, got {mode!r}")
-        self.nlp, self.library, self.how = nlp, None, "virtual machine"
-        self.key, self._mode = None, mode
-        if mode is False or disabled():
-            return
-        self.key = library_key(description, key_function)
-        self.library = cached_library(self.key)
-        if self.library is not None:
-            self.how = "compiled (cached)"
+        check_mode(mode)
+        self.nlp, self.library, self.key, self._mode = nlp, None, None, mode
+        if mode is not False and not disabled():
+            self.key = library_key(description, key_function)
 
-    def solver(self, name: str, options: dict) -> ca.Function:
-        """An Ipopt nlpsol with ``options``; the first one on the virtual machine may start
-        the compile (now, or in the background)."""
+    def solver(self, name: str, options: dict) -> tuple[ca.Function, str]:
+        """An Ipopt nlpsol with ``options`` and which code it runs; the first one built on the
+        virtual machine starts the compile (now, or in the background)."""
         if self.library is None and self.key is not None:
-            self.library = cached_library(self.key)  # a background compile may have ended
+            self.library = cached_library(self.key)  # e.g. a background compile has ended
         if self.library is not None:
-            return ca.nlpsol(name, "ipopt", str(self.library), options)
+            return ca.nlpsol(name, "ipopt", str(self.library), options), COMPILED
         solver = ca.nlpsol(name, "ipopt", self.nlp, options)
-        mode, self._mode = self._mode, False  # one compile attempt per NLP
+        mode, self._mode = self._mode, False  # one compile per NLP
         if mode is False or self.key is None:
-            return solver
-        self.library = build_library(solver, self.key, background=(mode == "auto"))
+            return solver, VM
+        self.library = build_library(nlp_functions(solver), self.key, background=(mode == "auto"))
         if self.library is None:
-            self.how = (
-                "virtual machine (compiling in the background)" if mode == "auto" else self.how
-            )
-            return solver
-        self.how = "compiled now"
-        return ca.nlpsol(name, "ipopt", str(self.library), options)
+            return solver, VM
+        return ca.nlpsol(name, "ipopt", str(self.library), options), COMPILED
+
+
+def nlp_functions(solver: ca.Function) -> list[ca.Function]:
+    """The solver's oracle and its derivative functions: what nlpsol loads from a library."""
+    return [solver.oracle()] + [solver.get_function(fn) for fn in NLP_FUNCTIONS]

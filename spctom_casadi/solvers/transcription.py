@@ -239,8 +239,8 @@ class Transcription:
         self._source = NlpSource(
             nlp, self._code_description(options, coefficients), interval, compile
         )
-        self.solver = self._source.solver("spctom", self._options)
-        self._warm_solver: ca.Function | None = None
+        self.solver, self._cold_code = self._source.solver("spctom", self._options)
+        self._warm: tuple[ca.Function, str] | None = None
         self._multipliers: tuple | None = None
 
     def _code_description(self, options: dict, coefficients: str) -> str:
@@ -259,19 +259,17 @@ class Transcription:
         warm start that fails is redone cold from the same point)."""
         lbx, ubx, lbg, ubg = bounds
         args = {"x0": w0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-        solver = self.solver
+        sol = None
         if warm and self._multipliers is not None:
-            if self._warm_solver is None:
-                self._warm_solver = self._source.solver("spctom_warm", self._options | WARM_OPTIONS)
+            if self._warm is None:
+                self._warm = self._source.solver("spctom_warm", self._options | WARM_OPTIONS)
+            solver, self._code = self._warm
             lam_x, lam_g = self._multipliers
-            sol = self._warm_solver(**args, lam_x0=lam_x, lam_g0=lam_g)
-            solver = self._warm_solver
-            if not solver.stats()["success"]:
-                solver = self.solver
-                sol = solver(**args)
-        else:
-            sol = solver(**args)
-        self._stats = solver.stats()
+            sol = solver(**args, lam_x0=lam_x, lam_g0=lam_g)
+            self._stats = solver.stats()
+        if sol is None or not self._stats["success"]:
+            sol, self._code = self.solver(**args), self._cold_code
+            self._stats = self.solver.stats()
         self._multipliers = (sol["lam_x"], sol["lam_g"])
         return sol
 
@@ -361,7 +359,7 @@ class Transcription:
             "backoff_solves": attempt,
             "build_seconds": self.build_seconds,
             "solve_seconds": seconds,
-            "nlp_code": self._source.how,
+            "nlp_code": self._code,
         }
 
     def initial_point(self, guess: Trajectory) -> np.ndarray:
