@@ -8,6 +8,7 @@ Building a PathDynamics derives every coefficient by AD, so sharing them keeps t
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 from pathlib import Path as FsPath
 
@@ -18,6 +19,12 @@ if importlib.util.find_spec("spctom_casadi") is None:  # running from a source c
     sys.path.insert(0, str(FsPath(__file__).resolve().parents[1]))
 
 from spctom_casadi import PathDynamics, load_path, load_robot  # noqa: E402
+
+# Compiled code (spctom_casadi.solvers.compiled) is off in the suite unless asked for with
+# SPCTOM_NO_COMPILE=0: the default "auto" mode would leave a background gcc and a cached
+# library behind for every problem the tests build. tests/test_compiled.py compiles on purpose
+# into a temporary cache; `SPCTOM_NO_COMPILE=0 pytest` runs the whole suite on compiled code.
+os.environ.setdefault("SPCTOM_NO_COMPILE", "1")
 
 CASES = (("elbow", "parabolic"), ("elbow", "circular"), ("scorbot", "line"))
 CASE_IDS = [f"{r}-{p}" for r, p in CASES]
