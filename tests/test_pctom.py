@@ -10,6 +10,7 @@ from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem import curves
 from spctom_casadi.problem.limits import limit_ratio
 from spctom_casadi.solvers.pctom import _check_vlc, end_slopes, solve_pctom
+from spctom_casadi.trajectory import Trajectory
 
 CASES = {"parabolic": ("elbow", 1.72), "circular": ("elbow", 1.07), "line": ("scorbot", 0.59)}
 # Table 4.3: the parabolic PCTOM's switching points (s, sd)
@@ -179,3 +180,35 @@ def test_vlc_reaching_zero_inside_is_infeasible():
     vlc[4] = 0.0
     with pytest.raises(PlanningError, match=r"s = 0\.4000"):
         _check_vlc(s, vlc)
+
+
+def test_certificate_on_the_s_grid_sees_what_the_time_grid_sees(dyn):
+    # Issue 13: the PCTOM's dense check samples uniformly in s (its coefficients then do not
+    # depend on the limits). On a coarse grid without back-off the torque bulges between the
+    # nodes by O(ds^2) (pctom module docstring); both samplings (8 points per step) must find
+    # it, and agree on its size to a few % of the bulge (the points differ: uniform in s vs t).
+    d, lim = dyn["parabolic"], load_limits("elbow")
+    with pytest.raises(PlanningError) as err:
+        solve_pctom(d, lim, 30, max_backoffs=0)
+    plan = err.value.trajectory
+    s_grid = plan.check_result.max_torque_ratio
+    t_grid = Trajectory.check(plan).max_torque_ratio  # the base class: uniform in time
+    assert s_grid > 1.001 and t_grid > 1.001
+    assert s_grid - 1 == pytest.approx(t_grid - 1, rel=0.1)
+    # the independent recomputation of one interior point: exact state at a given s
+    smp = plan.dense(8)
+    k = 9 * 13 + 3  # step 13 (9 points a step, both ends), 3/8 of the way in s
+    x = plan.sd[13] ** 2 + 2 * plan.sdd[13] * (smp.s[k] - plan.s[13])
+    assert smp.sd[k] == pytest.approx(np.sqrt(x), rel=1e-12)
+    assert plan.state(smp.t[k])[0] == pytest.approx(smp.s[k], abs=1e-12)
+
+
+def test_replanning_the_same_path_reuses_the_coefficients(dyn):
+    d = dyn["line"]
+    first = solve_pctom(d, load_limits("scorbot"), 400)
+    co = d.evaluate(first.s)
+    assert d.evaluate(first.s.copy()) is co  # remembered, by value
+    with pytest.raises(ValueError):
+        co.A[0, 0] = 1.0  # read-only: a caller cannot corrupt what others are given
+    again = solve_pctom(d, load_limits("scorbot", "medium"), 400)  # jerk limits: ignored
+    assert again.motion_time == first.motion_time

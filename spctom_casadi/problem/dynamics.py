@@ -16,6 +16,7 @@ arm).
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import casadi as ca
@@ -28,6 +29,7 @@ from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
 from spctom_casadi.solvers.compiled import compiled_function
 
+MEMO_GRIDS = 4  # grids remembered by PathDynamics.evaluate
 FIELDS = ("q", "dq", "ddq", "dddq", "A", "B", "Cg", "a", "b", "c", "d", "Fc", "Fv", "dFv")
 
 
@@ -119,10 +121,11 @@ class PathDynamics:
         self.function = ca.Function(
             "path_dynamics", [self.s], exprs, ["s"], list(FIELDS), {"cse": True}
         )
-        stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.vertcat(*exprs)])
+        stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.densify(ca.vertcat(*exprs))])
         description = f"dyn_{robot.name}_{path.name}_{self.branch}_{plan_friction}"
         self._numeric, self.code = compiled_function(stacked, description, compile)
         self._mapped: dict[int, ca.Function] = {}
+        self._memo: OrderedDict[int, Coefficients] = OrderedDict()
         self._check_joint_rates(max_joint_rate)
 
     def _joint_path(self) -> ca.SX:
@@ -191,17 +194,43 @@ class PathDynamics:
             )
 
     def evaluate(self, s_grid) -> Coefficients:
-        """Every path quantity on the grid ``s_grid`` by one mapped CasADi call."""
-        s_grid = np.asarray(s_grid, dtype=float).ravel()
+        """Every path quantity on the grid ``s_grid`` by one mapped CasADi call.
+
+        The last few grids are remembered (their arrays are read-only): a solver that plans
+        and certifies on the same s-grids again (the PCTOM, for any limits) evaluates them
+        once per path.
+        """
+        s_grid = np.array(s_grid, dtype=float).ravel()  # a copy: it is kept read-only
         if s_grid.size == 0:
             raise ValueError("empty s grid")
         if s_grid.min() < -1e-12 or s_grid.max() > 1 + 1e-12:
             raise ValueError("s must lie in [0, 1]")
+        key = hash(s_grid.tobytes())
+        hit = self._memo.get(key)
+        if hit is not None and np.array_equal(hit.s, s_grid):
+            self._memo.move_to_end(key)
+            return hit
+        co = self._evaluate(s_grid)
+        self._memo[key] = co
+        if len(self._memo) > MEMO_GRIDS:
+            self._memo.popitem(last=False)
+        return co
+
+    def _evaluate(self, s_grid: np.ndarray) -> Coefficients:
         N = s_grid.size
         if N not in self._mapped:
             self._mapped[N] = self._numeric.map(N)
-        out = np.asarray(self._mapped[N](s_grid)).reshape(len(FIELDS), self.n, N)
-        return Coefficients(s=s_grid, **{k: v.T for k, v in zip(FIELDS, out, strict=True)})
+        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
+        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
+        out = np.empty((N, len(FIELDS) * self.n))
+        buffer, run = self._mapped[N].buffer()
+        buffer.set_arg(0, memoryview(s_grid))
+        buffer.set_res(0, memoryview(out))
+        run()
+        out.flags.writeable = False
+        s_grid.flags.writeable = False
+        fields = out.reshape(N, len(FIELDS), self.n)  # the DM's columns are the s points
+        return Coefficients(s=s_grid, **{k: fields[:, i] for i, k in enumerate(FIELDS)})
 
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""

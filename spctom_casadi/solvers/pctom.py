@@ -229,7 +229,31 @@ def _plan(dynamics: PathDynamics, co: Coefficients, limits: Limits, margin: floa
         "switching_points": switching_points(s, sd, _labels(*lines, x, u)),
         "end_slopes_at_grid": _secants(u[0], u[-1], ds),
     }
-    return Trajectory(dynamics, limits, t, s, sd, u, np.zeros(n_grid), METHOD, info=info)
+    return PctomTrajectory(dynamics, limits, t, s, sd, u, np.zeros(n_grid), METHOD, info=info)
+
+
+class PctomTrajectory(Trajectory):
+    """A PCTOM plan, whose dense resampling is uniform in s rather than in t.
+
+    On step i the pseudo-acceleration is constant, sdd = u_i, so x = sd^2 is exactly linear in
+    s there: at any s of the step, sd = sqrt(x_i + 2 u_i (s - s_i)) and the elapsed time is
+    tau = 2 (s - s_i) / (sd_i + sd). The certificate's points (``per_interval`` - 1 interior
+    points of every step and both one-sided values at the nodes, as
+    :meth:`Trajectory.dense`) are then the same s values for any limits and any plan on this
+    grid: :meth:`PathDynamics.evaluate` remembers their exact coefficients, so re-planning
+    the same path (other limits, a back-off) evaluates no coefficient again.
+    """
+
+    def dense(self, per_interval: int = 8):
+        N = self.t.size - 1
+        frac = np.linspace(0.0, 1.0, per_interval + 1)
+        i = np.repeat(np.arange(N), frac.size)
+        ds = np.tile(frac, N) * np.diff(self.s)[i]
+        s = np.minimum(self.s[i] + ds, 1.0)
+        sd = np.sqrt(np.maximum(self.sd[i] ** 2 + 2 * self.sdd[i] * ds, 0.0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tau = np.where(ds > 0, 2 * ds / (self.sd[i] + sd), 0.0)
+        return self._samples(self.t[i] + tau, s, sd, self.sdd[i], np.zeros_like(s))
 
 
 def _labels(k, l0, h0, x, u, rtol: float = 1e-6) -> np.ndarray:
