@@ -100,9 +100,14 @@ def coefficient_function(
     grid = np.linspace(0.0, 1.0, knots)
     K2, K3 = _row_matrices(dyn.evaluate(grid), limits, lambda *c: np.stack(c, axis=2))
     flat = np.concatenate([K2.reshape(knots, -1), K3.reshape(knots, -1)], axis=1)
-    spline = ca.interpolant("K", "bspline", [grid], flat.ravel())  # output index fastest
+    # Only the coefficients that are not identically zero (no friction: S, e, f; joint
+    # velocity rows: P, R) go through the spline; the zeros stay constants, so the interval
+    # expressions and their derivatives drop those terms (a 6-axis arm: 84 -> 42 outputs).
+    live = np.flatnonzero(np.any(flat != 0.0, axis=0))
+    spline = ca.interpolant("K", "bspline", [grid], flat[:, live].ravel())  # output fastest
+    v = ca.SX.zeros(flat.shape[1])
     # the spline is zero outside its grid: clamp s (between-node points may overshoot 1)
-    v = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
+    v[live.tolist()] = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
     r2, r3 = K2.shape[1], K3.shape[1]
     K2s = ca.reshape(v[: 4 * r2], 4, r2).T
     K3s = ca.reshape(v[4 * r2 :], 6, r3).T

@@ -1,0 +1,290 @@
+"""Issue 13's speed table: every row, the issue's figure ("issue 13 baseline") beside today's,
+with toppra (and pinocchio's ``rnea`` for the URDF arms) measured in the same run.
+
+    pip install -e ".[bench]"          # toppra, pin, example-robot-data
+    python benchmarks/bench_speed.py [--repeat 5] [--arm-repeat 3] [--no-mesh] [--ftm]
+
+The machine is noisy (2 cores shared): read the ratios to toppra of one run, and the medians
+over ``--repeat`` runs, not absolute times across runs. Compiled code
+(spctom_casadi.solvers.compiled) is built once before the timed runs (``compile=True`` in a
+warm-up), so the figures are those of a user whose cache holds the libraries; the elbow row
+is also given on the CasADi virtual machine (``SPCTOM_NO_COMPILE=1``'s figure).
+
+Cases: the elbow on the parabolic path with medium limits (the `spctom solve` default);
+example-robot-data's UR5 (tip ``tool0``) and Panda (7 arm joints, tip ``panda_hand_tcp``) on
+issue 13's waypoint paths (``waypoint_path``, quintic), torque limits from the URDF efforts,
+torque rate 10 x effort per second, URDF velocity limits. The Panda's spline leaves the joint
+position limits of joints 5 and 6 between waypoints; position limits are not checked by this
+version, so nothing is switched off for it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import sysconfig
+import time
+from pathlib import Path as FsPath
+
+import numpy as np
+
+import spctom_casadi as sc
+from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.model.urdf import load_urdf
+from spctom_casadi.solvers import compiled
+from spctom_casadi.solvers.pctom import solve_pctom
+from spctom_casadi.solvers.quintic import stretch_to_limits
+from spctom_casadi.solvers.transcription import Transcription, solve_ipopt
+
+sys.path.insert(0, str(FsPath(__file__).resolve().parent))
+from bench_pctom import toppra_solver  # noqa: E402  (toppra on our own coefficient arrays)
+
+ARMS = {
+    "UR5": (
+        "ur_description/urdf/ur5_robot.urdf",
+        "tool0",
+        [
+            [0.775, -1.302, -2.596, -2.734, 1.772, 2.334],
+            [0.603, 1.298, 0.247, 2.46, 1.786, -2.812],
+            [2.021, -2.638, 1.299, -1.834, 2.054, 0.234],
+            [-1.133, -0.437, -2.667, -2.125, 0.965, 0.832],
+            [0.652, -0.658, 2.812, 2.719, 1.049, 0.851],
+        ],
+    ),
+    "Panda": (
+        "panda_description/urdf/panda.urdf",
+        "panda_hand_tcp",
+        [
+            [0.714, -0.73, -2.394, -2.877, 1.634, 2.736, 0.556],
+            [1.197, 0.138, 2.269, -0.717, -2.593, 2.578, -2.432],
+            [1.198, -1.029, 1.894, -1.459, -1.045, 1.342, -2.46],
+            [-1.959, 0.541, 0.768, -1.259, -0.607, 2.976, 2.508],
+            [0.968, 0.477, 0.983, -1.871, -1.903, 2.192, 0.132],
+        ],
+    ),
+}
+BASELINE = {
+    "elbow smooth": "0.75 s quiet, 1.5-2.5 s loaded; 30x toppra",
+    "elbow warm same": "60 iterations, slower than cold",
+    "elbow warm x1.2": "47-61 iterations",
+    "UR5 smooth": "4.1 s (build 0.65, solve 3-5), 56 it., 1 back-off; 105x",
+    "Panda smooth": "12.5 s, 144 it., 2 back-offs; 330x",
+    "Panda PathDynamics": "1.5 s",
+    "elbow PCTOM": "41 ms; 1.7x",
+    "UR5 PCTOM": "0.83 s; 21x",
+    "Panda PCTOM": "2.4 s; 63x",
+    "FTM multi-start": "~40 s",
+    "study all": "15-20 min",
+    "smoothness dip": "~10 % of the limit",
+}
+ROWS: list[tuple[str, str, str, str]] = []
+
+
+def median(fn, repeat: int, setup=None) -> tuple[float, object]:
+    """Median wall time of ``fn()`` over ``repeat`` calls (``setup()`` untimed before each)."""
+    times, out = [], None
+    for _ in range(repeat):
+        if setup:
+            setup()
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def row(case: str, new: str, toppra: str = "") -> None:
+    ROWS.append((case, BASELINE.get(case, ""), new, toppra))
+    print(f"  {case}: {new} | {toppra}", flush=True)
+
+
+def jerk_dip(traj) -> float:
+    """Median, over the (interval, joint) pairs whose torque rate is on its limit at both ends
+    of the interval, of the dip inside (1 - min ratio on 32 points an interval): the comb."""
+    d, lim, m = traj.dense(32), traj.limits, 33
+    v = d.torque_rate
+    ratio = np.abs(2 * v - (lim.jerk_max + lim.jerk_min)) / (lim.jerk_max - lim.jerk_min)
+    ratio = ratio.reshape(-1, m, traj.dynamics.n)  # (interval, point, joint)
+    on = (ratio[:, 0] >= 0.999) & (ratio[:, -1] >= 0.999)
+    dips = 1 - ratio.min(axis=1)
+    return float(np.median(dips[on])) if on.any() else float("nan")
+
+
+def elbow(args) -> None:
+    robot, path = sc.load_robot("elbow"), sc.load_path("parabolic")
+    limits = sc.load_limits("elbow", "medium")
+    torque = sc.load_limits("elbow").torque_only()
+
+    def default(code):
+        return solve_ipopt(sc.PathDynamics(robot, path, compile=code), limits, compile=code)
+
+    default(True)  # warm-up: compiles into the user cache if it is not there
+    t_cc, traj = median(lambda: default("auto"), args.repeat)
+    t_vm, _ = median(lambda: default(False), max(1, args.repeat // 2))
+    dyn = sc.PathDynamics(robot, path)
+    co = dyn.evaluate(np.linspace(0.0, 1.0, 1001))
+    t_top, T_top = median(toppra_solver(co, torque, True), args.repeat)
+    it = traj.info["ipopt_iterations"]
+    row(
+        "elbow smooth",
+        f"{t_cc:.3f} s compiled ({it} it., T = {traj.motion_time:.5f} s), {t_vm:.3f} s VM",
+        f"toppra {1e3 * t_top:.1f} ms: {t_cc / t_top:.0f}x (VM {t_vm / t_top:.0f}x)",
+    )
+    if args.mesh:
+        fine = solve_ipopt(dyn, limits, intervals=800, guess=traj, compile=False)
+        gap = traj.motion_time / fine.motion_time - 1
+        row("elbow mesh", f"T(N=200) / T(N=800) - 1 = {gap:.2e} (T800 = {fine.motion_time:.5f})")
+    row("smoothness dip", f"{100 * jerk_dip(traj):.1f} % of the limit (median, elbow default)")
+    warm(dyn, limits, args)
+    pctom_row("elbow PCTOM", dyn, torque, t_top, T_top, args.repeat)
+
+
+def warm(dyn, limits, args) -> None:
+    tr = Transcription(dyn, 200, limits=limits)
+    first = tr.solve(limits, stretch_to_limits(dyn, limits))
+    t_same, same = median(lambda: tr.solve(limits), args.repeat)
+    high = limits.scale_jerk(1.2)
+    t_high, hi = median(lambda: tr.solve(high), args.repeat, setup=lambda: tr.solve(limits))
+    dT = abs(same.motion_time / first.motion_time - 1)
+    row(
+        "elbow warm same",
+        f"{same.info['ipopt_iterations']} it., {1e3 * t_same:.0f} ms (|dT|/T = {dT:.1e})",
+    )
+    row("elbow warm x1.2", f"{hi.info['ipopt_iterations']} it., {1e3 * t_high:.0f} ms")
+
+
+def pctom_row(case, dyn, limits, t_top, T_top, repeat, n_grid: int = 1000) -> None:
+    run = lambda: solve_pctom(dyn, limits, n_grid)  # noqa: E731
+    t_first, traj = median(run, repeat, setup=dyn._memo.clear)  # coefficients evaluated
+    t_again, _ = median(run, repeat)  # the same path again: coefficients remembered
+    dT = traj.motion_time / T_top - 1
+    row(
+        case,
+        f"{1e3 * t_first:.0f} ms first, {1e3 * t_again:.0f} ms re-plan (T = "
+        f"{traj.motion_time:.6f} s, worst {traj.check_result.worst:.5f})",
+        f"toppra {1e3 * t_top:.1f} ms: {t_first / t_top:.1f}x / {t_again / t_top:.1f}x; "
+        f"T_ours / T_toppra - 1 = {dT:+.1e}",
+    )
+
+
+def pinocchio_toppra(urdf: FsPath, n: int, q_samples, s, limits: sc.Limits):
+    """A callable: toppra TOPPRA (seidel, interpolation) on its own spline through the
+    samples, torque by pinocchio's rnea and joint velocity limits; returns T."""
+    import pinocchio as pin
+    import toppra
+    from toppra.constraint import (
+        DiscretizationType,
+        JointTorqueConstraint,
+        JointVelocityConstraint,
+    )
+
+    model = pin.buildModelFromUrdf(str(urdf))
+    if model.nq > n:  # the Panda's fingers: locked, as our chain to the tip has none
+        lock = list(range(n + 1, model.njoints))
+        model = pin.buildReducedModel(model, lock, pin.neutral(model))
+    data = model.createData()
+
+    def inv_dyn(q, qd, qdd):
+        return pin.rnea(model, data, q, qd, qdd)
+
+    tau = np.column_stack([limits.torque_min, limits.torque_max])
+    vel = np.column_stack([-limits.velocity_max, limits.velocity_max])
+    grid = np.linspace(0.0, 1.0, 1001)
+
+    def run() -> float:
+        path = toppra.SplineInterpolator(s, q_samples)
+        cons = [
+            JointTorqueConstraint(inv_dyn, tau, np.zeros(n), DiscretizationType.Interpolation),
+            JointVelocityConstraint(vel),
+        ]
+        algo = toppra.algorithm.TOPPRA(cons, path, gridpoints=grid, solver_wrapper="seidel")
+        _, sd, _ = algo.compute_parameterization(0.0, 0.0)
+        sd = np.sqrt(np.maximum(np.asarray(sd) ** 2, 0.0))
+        return float(np.sum(2 * np.diff(grid) / (sd[:-1] + sd[1:])))
+
+    return run, inv_dyn
+
+
+def arm(name: str, root: FsPath, args) -> None:
+    rel, tip, waypoints = ARMS[name]
+    urdf = root / rel
+    robot = load_urdf(urdf, tip_link=tip)
+    path = waypoint_path(name.lower(), np.array(waypoints))
+    sc.PathDynamics(robot, path, compile=True)  # warm-up: the compiled coefficients
+    t_dyn, dyn = median(lambda: sc.PathDynamics(robot, path), args.arm_repeat)
+    t_vm, _ = median(lambda: sc.PathDynamics(robot, path, compile=False), 1)
+    torque = robot.limits  # URDF efforts and velocities
+    smooth = sc.Limits(
+        torque.torque_min,
+        torque.torque_max,
+        -10 * torque.torque_max,
+        10 * torque.torque_max,
+        name="10 x effort / s",
+        velocity_max=torque.velocity_max,
+    )
+    s = np.linspace(0.0, 1.0, 2001)
+    run, inv_dyn = pinocchio_toppra(urdf, robot.n, dyn.evaluate(s).q, s, torque)
+    co = dyn.at(0.3)
+    ours = np.asarray(robot.inverse_dynamics(co.q[0], co.dq[0], co.ddq[0])).ravel()
+    agree = np.max(np.abs(ours - inv_dyn(co.q[0], co.dq[0], co.ddq[0])))
+    t_top, T_top = median(run, args.repeat)
+    print(f"  {name}: pinocchio rnea vs ours at s = 0.3: max |dtau| = {agree:.1e} N m")
+    if name == "Panda":
+        row(
+            "Panda PathDynamics",
+            f"{t_dyn:.3f} s compiled (VM {t_vm:.3f} s)",
+            f"{t_dyn / t_top:.0f}x toppra",
+        )
+    solve_ipopt(dyn, smooth, compile=True)  # warm-up: the compiled NLP
+    t_sm, traj = median(lambda: solve_ipopt(dyn, smooth), args.arm_repeat)
+    info = traj.info
+    row(
+        f"{name} smooth",
+        f"{t_sm:.2f} s (build {info['build_seconds']:.2f}), {info['ipopt_iterations']} it., "
+        f"{info['backoff_solves']} back-off, T = {traj.motion_time:.4f} s",
+        f"toppra+rnea {1e3 * t_top:.1f} ms: {t_sm / t_top:.0f}x",
+    )
+    pctom_row(f"{name} PCTOM", dyn, torque, t_top, T_top, args.repeat)
+
+
+def ftm(args) -> None:
+    if not args.ftm:
+        row("FTM multi-start", "not run (--ftm)")
+        return
+    from spctom_casadi.solvers.ftm.method import solve_ftm
+
+    dyn = sc.PathDynamics(sc.load_robot("elbow"), sc.load_path("parabolic"))
+    t, traj = median(lambda: solve_ftm(dyn, sc.load_limits("elbow", "medium")), 1)
+    row("FTM multi-start", f"{t:.1f} s (T = {traj.motion_time:.4f} s)")
+
+
+def print_table() -> None:
+    print("\n| case | issue 13 baseline | now | toppra, same run |")
+    print("|---|---|---|---|")
+    for case, base, new, top in ROWS:
+        print(f"| {case} | {base} | {new} | {top} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--arm-repeat", type=int, default=3)
+    ap.add_argument("--no-mesh", dest="mesh", action="store_false")
+    ap.add_argument("--ftm", action="store_true", help="also one FTM multi-start (~40 s)")
+    ap.add_argument("--arms", default="UR5,Panda")
+    args = ap.parse_args()
+    if compiled.disabled():
+        print("SPCTOM_NO_COMPILE is set: every figure is the virtual machine's")
+    # example-robot-data ships no Python module: its files live in cmeel's prefix
+    root = FsPath(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share"
+    root = root / "example-robot-data" / "robots"
+    elbow(args)
+    for name in filter(None, args.arms.split(",")):
+        arm(name, root, args)
+    ftm(args)
+    row("study all", "not measured by this script (`time spctom study all`)")
+    print_table()
+
+
+if __name__ == "__main__":
+    main()
