@@ -121,7 +121,10 @@ class PathDynamics:
         self.function = ca.Function(
             "path_dynamics", [self.s], exprs, ["s"], list(FIELDS), {"cse": True}
         )
-        stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.densify(ca.vertcat(*exprs))])
+        # one dense output for numeric work; built from the CSE'd Function's own algorithm
+        # (calling it on SX keeps its shared subexpressions: no second CSE pass)
+        fields = self.function.call([self.s])
+        stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.densify(ca.vertcat(*fields))])
         description = f"dyn_{robot.name}_{path.name}_{self.branch}_{plan_friction}"
         self._numeric, self.code = compiled_function(stacked, description, compile)
         self._mapped: dict[int, ca.Function] = {}

@@ -86,9 +86,12 @@ def coefficient_function(
 
     Decision: the default is the spline through the exact values on a fine grid. The exact
     Function differentiated twice inside every Ipopt iteration costs several times more per
-    solve (benchmarks/bench_ipopt.py); the spline matches it to ~1e-8 relative
-    (tests/test_transcription.py), and every returned trajectory is certified against the
-    exact Functions by the dense check anyway.
+    solve (benchmarks/bench_ipopt.py); the spline's worst error is ~1e-7 of each
+    coefficient function's maximum (measured on 20001 points: 1.05e-7 elbow parabolic, 1.1e-8
+    circular, 5e-12 SCORBOT line; largest near the ends, where the fourth derivative is), its
+    motion times agree with the exact Function's to ~1e-8 (tests/test_transcription.py), and
+    every returned trajectory is certified against the exact Functions by the dense check
+    anyway.
     """
     if kind not in ("spline", "exact"):
         raise ValueError(f"coefficients must be 'exact' or 'spline', got {kind!r}")
