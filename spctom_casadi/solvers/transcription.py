@@ -20,10 +20,11 @@ raised to the measured excess and the NLP re-solved warm (at most ``max_backoffs
 
 from __future__ import annotations
 
+import functools
 import hashlib
-import inspect
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from types import SimpleNamespace
 
 import casadi as ca
@@ -256,10 +257,9 @@ class Transcription:
         CasADi-level options, and the source of the code that assembles the NLP."""
         dyn = self.dynamics
         casadi_opts = {k: v for k, v in sorted(options.items()) if not k.startswith("ipopt.")}
-        code = "".join(inspect.getsource(f) for f in (Transcription._build, _Layout))
         return (
             f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}_{'-'.join(self.kinds)}"
-            f"_{coefficients}_{casadi_opts}_{hashlib.sha256(code.encode()).hexdigest()[:12]}"
+            f"_{coefficients}_{casadi_opts}_{_source_hash()}"
         )
 
     def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
@@ -394,6 +394,13 @@ class Transcription:
             "ipopt",
             info=info,
         )
+
+
+@functools.cache
+def _source_hash() -> str:
+    """A hash of this module's source: the code that assembles the NLP (a conservative key
+    part: any edit here recompiles)."""
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
 
 
 def _check_limits(limits: Limits, n: int) -> None:
