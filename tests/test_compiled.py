@@ -1,7 +1,10 @@
 """Compiled C of the NLP and the path coefficients (spctom_casadi.solvers.compiled, issue 13):
 the same numbers as the CasADi virtual machine, the cache and its switches, and warm starts."""
 
+import os
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -115,3 +118,24 @@ def test_warm_replan_with_the_same_limits_takes_a_handful_of_iterations(problem)
     warm = tr.solve(high)
     cold = Transcription(dyn, 200, limits=limits).solve(high, guess)
     assert warm.motion_time == pytest.approx(cold.motion_time, rel=1e-7)
+
+
+@needs_cc
+def test_two_processes_building_the_same_library_at_once(cache):
+    # both compile now into one cache: each writes a temporary file and renames it into
+    # place, so both load a whole library and no temporary file is left behind
+    code = (
+        "import spctom_casadi as sc; "
+        "d = sc.PathDynamics(sc.load_robot('elbow'), sc.load_path('parabolic'), compile=True); "
+        "print(d.code, d.at(0.5).A[0, 0])"
+    )
+    env = os.environ | {"XDG_CACHE_HOME": str(cache.parent)}
+    env.pop("SPCTOM_NO_COMPILE", None)
+    jobs = [
+        subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
+    outs = [job.communicate(timeout=300)[0].split() for job in jobs]
+    assert [job.returncode for job in jobs] == [0, 0]
+    assert [o[0] for o in outs] == ["compiled", "compiled"] and outs[0][1] == outs[1][1]
+    assert len(list(cache.glob("*.so"))) == 1 and not list(cache.glob(".*"))
