@@ -57,7 +57,8 @@ IPOPT_OPTIONS = {
     "ipopt.mu_strategy": "adaptive",
     # MUMPS without its scaling, QAMD ordering, pivot tolerance 1e-8: the KKT rows are
     # normalized already; Ipopt's own time per iteration 7.7 -> 5.2 ms on the elbow (issue
-    # 13), same iterations and T on benchmarks/robustness.py --quick.
+    # 13's prototype), the UR5's cold solve 1.6 -> 0.7 s; the same status, T (8 digits) and
+    # iterations on the robustness --quick problems (benchmarks/bench_speed_results.md).
     "ipopt.mumps_scaling": 0,
     "ipopt.mumps_permuting_scaling": 0,
     "ipopt.mumps_pivot_order": 2,
