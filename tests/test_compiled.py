@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -139,3 +140,17 @@ def test_two_processes_building_the_same_library_at_once(cache):
     assert [job.returncode for job in jobs] == [0, 0]
     assert [o[0] for o in outs] == ["compiled", "compiled"] and outs[0][1] == outs[1][1]
     assert len(list(cache.glob("*.so"))) == 1 and not list(cache.glob(".*"))
+
+
+@needs_cc
+def test_auto_compiles_in_the_background_for_the_next_run(cache, problem):
+    robot, path, _, limits, guess = problem
+    first = sc.PathDynamics(robot, path)  # "auto": nothing cached, the VM now
+    assert first.code == "virtual machine"
+    deadline = time.monotonic() + 300  # a detached gcc on a loaded 2-core machine
+    while not list(cache.glob("dyn_*.so")) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    second = sc.PathDynamics(robot, path)
+    assert second.code == "compiled"
+    s = np.linspace(0.0, 1.0, 101)
+    assert np.allclose(first.evaluate(s).c, second.evaluate(s).c, rtol=1e-12, atol=1e-12)

@@ -50,7 +50,6 @@ NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_grad", "nlp_jac_g", "nlp_h
 VM, COMPILED = "virtual machine", "compiled"
 
 _warned = False
-_background: list[subprocess.Popen] = []  # detached compiles started by this process
 
 
 def cache_dir() -> Path:
@@ -93,12 +92,6 @@ def cached_library(key: str) -> Path | None:
     """The compiled library of ``key`` if it is in the cache."""
     path = cache_dir() / f"{key}.so"
     return path if path.is_file() else None
-
-
-def wait_for_background(timeout: float | None = None) -> None:
-    """Wait for the background compiles this process started (benchmarks, tests)."""
-    for job in _background:
-        job.wait(timeout)
 
 
 def _write_source(functions: list[ca.Function], folder: Path) -> Path:
@@ -144,14 +137,12 @@ def _start_background(cmd: list[str], tmp: Path, final: Path, work: Path) -> Non
     argv = ["sh", "-c", job]
     if lock:
         argv = [lock, str(final.parent / ".compile.lock"), *argv]
-    _background.append(
-        subprocess.Popen(
-            argv,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,  # outlives this process: the next run loads the library
-        )
+    # a shell that starts the job in the background and exits at once: the job is detached
+    # (its own session, so a Ctrl-C of this program does not stop it) and outlives us
+    subprocess.run(
+        ["sh", "-c", '"$@" </dev/null >/dev/null 2>&1 &', "sh", *argv],
+        start_new_session=True,
+        check=False,
     )
 
 
