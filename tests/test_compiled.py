@@ -143,10 +143,20 @@ def test_two_processes_building_the_same_library_at_once(cache):
 
 
 @needs_cc
-def test_auto_compiles_in_the_background_for_the_next_run(cache, problem):
+def test_auto_compiles_what_is_used_twice_in_the_background(cache, problem, monkeypatch):
     robot, path, _, limits, guess = problem
+    builds = []
+
+    def spy(functions, key, background):
+        builds.append(background)
+        return build(functions, key, background)
+
+    build = compiled.build_library
+    monkeypatch.setattr(compiled, "build_library", spy)
     first = sc.PathDynamics(robot, path)  # "auto": nothing cached, the VM now
-    assert first.code == "virtual machine"
+    assert first.code == "virtual machine" and builds == []  # a one-off: no gcc
+    again = sc.PathDynamics(robot, path)  # seen before: the VM now, gcc in the background
+    assert again.code == "virtual machine" and builds == [True]
     deadline = time.monotonic() + 300  # a detached gcc on a loaded 2-core machine
     while not list(cache.glob("dyn_*.so")) and time.monotonic() < deadline:
         time.sleep(0.5)
@@ -154,3 +164,4 @@ def test_auto_compiles_in_the_background_for_the_next_run(cache, problem):
     assert second.code == "compiled"
     s = np.linspace(0.0, 1.0, 101)
     assert np.allclose(first.evaluate(s).c, second.evaluate(s).c, rtol=1e-12, atol=1e-12)
+    assert not list(cache.glob(".*.so"))  # no temporary file left

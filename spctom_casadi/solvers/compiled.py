@@ -15,8 +15,10 @@ Modes (``compile=`` of :class:`~spctom_casadi.solvers.transcription.Transcriptio
 :class:`~spctom_casadi.problem.dynamics.PathDynamics`):
 
 - ``"auto"`` (default): load the cached library if it exists; otherwise run on the virtual
-  machine now and compile in the background (a detached gcc), so the next run of the same
-  problem loads it. A first run pays only for writing the C (0.1-0.4 s), never the compile.
+  machine now, and if this problem was seen before (a marker file in the cache), compile in
+  the background (a detached gcc) so that the next run loads it: what is used twice gets
+  compiled, a one-off problem (a study's sweep, a test) costs nothing, and no run ever waits
+  for gcc (the second run pays 0.1-0.4 s for writing the C).
 - ``True``: compile now if not cached (seconds), then load.
 - ``False``: the virtual machine only.
 
@@ -94,6 +96,19 @@ def cached_library(key: str) -> Path | None:
     return path if path.is_file() else None
 
 
+def seen_before(key: str) -> bool:
+    """Whether ``key`` was asked for before; marks it as seen (an empty file in the cache)."""
+    marker = cache_dir() / f".{key}.seen"
+    if marker.exists():
+        return True
+    try:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+    except OSError:  # a read-only cache: nothing is compiled in "auto" mode
+        pass
+    return False
+
+
 def _write_source(functions: list[ca.Function], folder: Path) -> Path:
     gen = ca.CodeGenerator("spctom_code.c")
     for fn in functions:
@@ -158,7 +173,9 @@ def compiled_function(fn: ca.Function, description: str, mode="auto") -> tuple[c
     if mode is False or disabled():
         return fn, VM
     key = library_key(description, fn)
-    lib = cached_library(key) or build_library([fn], key, background=(mode == "auto"))
+    lib = cached_library(key)
+    if lib is None and (mode is True or seen_before(key)):
+        lib = build_library([fn], key, background=(mode == "auto"))
     if lib is None:
         return fn, VM
     return ca.external(fn.name(), str(lib)), COMPILED
@@ -189,7 +206,7 @@ class NlpSource:
             return ca.nlpsol(name, "ipopt", str(self.library), options), COMPILED
         solver = ca.nlpsol(name, "ipopt", self.nlp, options)
         mode, self._mode = self._mode, False  # one compile per NLP
-        if mode is False or self.key is None:
+        if mode is False or self.key is None or (mode == "auto" and not seen_before(self.key)):
             return solver, VM
         self.library = build_library(nlp_functions(solver), self.key, background=(mode == "auto"))
         if self.library is None:
