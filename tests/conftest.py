@@ -22,7 +22,7 @@ from spctom_casadi import PathDynamics, load_path, load_robot  # noqa: E402
 
 # Compiled code (spctom_casadi.solvers.compiled) is off in the suite unless asked for with
 # SPCTOM_NO_COMPILE=0: the default "auto" mode would leave a background gcc and a cached
-# library behind for every problem the tests build. tests/test_compiled.py compiles on purpose
+# library behind for every problem the tests build twice. tests/test_compiled.py compiles on purpose
 # into a temporary cache; `SPCTOM_NO_COMPILE=0 pytest` runs the whole suite on compiled code.
 os.environ.setdefault("SPCTOM_NO_COMPILE", "1")
 
