@@ -8,11 +8,15 @@ Torque (2.37-2.41) and jerk (2.31-2.36, misprints corrected in docs/method.md#pa
 
 q(s) comes from the robot's IK of r(s); q', q'', q''' and the total s-derivatives are exact,
 by algorithmic differentiation of CasADi expressions in s. Numeric work on a grid goes
-through one mapped Function (:meth:`PathDynamics.evaluate`).
+through one mapped Function with all fields stacked in one output
+(:meth:`PathDynamics.evaluate`), as compiled C from the user's cache when there is one
+(:mod:`spctom_casadi.solvers.compiled`; ~25x faster than the virtual machine on a 6-axis
+arm).
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, fields
 
 import casadi as ca
@@ -24,7 +28,9 @@ from spctom_casadi.model.joint_limits import POSITION_GRID, check_positions
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
+from spctom_casadi.solvers.compiled import compiled_function
 
+MEMO_GRIDS = 4  # grids remembered by PathDynamics.evaluate
 FIELDS = ("q", "dq", "ddq", "dddq", "A", "B", "Cg", "a", "b", "c", "d", "Fc", "Fv", "dFv")
 
 
@@ -95,6 +101,10 @@ class PathDynamics:
     (``robot.limits``, e.g. a URDF's lower/upper), checked on a dense s grid before anything
     is planned (:func:`~spctom_casadi.model.joint_limits.check_positions`: PathError naming the
     joint, the s and the excess); False plans regardless.
+
+    ``compile``: the numeric coefficients as compiled C (:mod:`spctom_casadi.solvers.compiled`:
+    ``"auto"`` loads the cached library or compiles it in the background for the next run,
+    ``True`` compiles now, ``False`` never); ``self.code`` says which one runs.
     """
 
     def __init__(
@@ -105,6 +115,7 @@ class PathDynamics:
         max_joint_rate: float = 1e3,
         plan_friction: bool = False,
         check_position_limits: bool = True,
+        compile="auto",
     ) -> None:
         self.robot, self.path = robot, path
         self.branch = branch or path.branch or robot.default_branch
@@ -124,7 +135,14 @@ class PathDynamics:
         self.function = ca.Function(
             "path_dynamics", [self.s], exprs, ["s"], [*FIELDS, "dr"], {"cse": True}
         )
+        # one dense output for numeric work; built from the CSE'd Function's own algorithm
+        # (calling it on SX keeps its shared subexpressions: no second CSE pass)
+        outputs = self.function.call([self.s])
+        stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.densify(ca.vertcat(*outputs))])
+        description = f"dyn_{robot.name}_{path.name}_{self.branch}_{plan_friction}"
+        self._numeric, self.code = compiled_function(stacked, description, compile)
         self._mapped: dict[int, ca.Function] = {}
+        self._memo: OrderedDict[int, Coefficients] = OrderedDict()
         self._check_joint_rates(max_joint_rate)
         check_model_on_path(self)
         if check_position_limits and robot.limits is not None and robot.limits.has_position:
@@ -224,20 +242,45 @@ class PathDynamics:
         check_positions(self.robot.limits, grid, q, where)
 
     def evaluate(self, s_grid) -> Coefficients:
-        """Every path quantity on the grid ``s_grid`` by one mapped CasADi call."""
-        s_grid = np.asarray(s_grid, dtype=float).ravel()
+        """Every path quantity on the grid ``s_grid`` by one mapped CasADi call.
+
+        The last few grids are remembered (their arrays are read-only): a solver that plans
+        and certifies on the same s-grids again (the PCTOM, for any limits) evaluates them
+        once per path.
+        """
+        s_grid = np.array(s_grid, dtype=float).ravel()  # a copy: it is kept read-only
         if s_grid.size == 0:
             raise ValueError("empty s grid")
         if s_grid.min() < -1e-12 or s_grid.max() > 1 + 1e-12:
             raise ValueError("s must lie in [0, 1]")
+        key = hash(s_grid.tobytes())
+        hit = self._memo.get(key)
+        if hit is not None and np.array_equal(hit.s, s_grid):
+            self._memo.move_to_end(key)
+            return hit
+        co = self._evaluate(s_grid)
+        self._memo[key] = co
+        if len(self._memo) > MEMO_GRIDS:
+            self._memo.popitem(last=False)
+        return co
+
+    def _evaluate(self, s_grid: np.ndarray) -> Coefficients:
         N = s_grid.size
         if N not in self._mapped:
-            self._mapped[N] = self.function.map(N)
-        out = self._mapped[N](s_grid)
-        arrays = {
-            k: np.asarray(v).T.reshape(N, -1) for k, v in zip([*FIELDS, "dr"], out, strict=True)
-        }
-        return Coefficients(s=s_grid, **arrays)
+            self._mapped[N] = self._numeric.map(N)
+        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
+        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
+        width = len(FIELDS) * self.n  # every field (n values each), then the tool velocity dr
+        out = np.empty((N, width + 3))
+        buffer, run = self._mapped[N].buffer()
+        buffer.set_arg(0, memoryview(s_grid))
+        buffer.set_res(0, memoryview(out))
+        run()
+        out.flags.writeable = False
+        s_grid.flags.writeable = False
+        per_field = out[:, :width].reshape(N, len(FIELDS), self.n)  # DM columns: the s points
+        arrays = {k: per_field[:, i] for i, k in enumerate(FIELDS)}
+        return Coefficients(s=s_grid, dr=out[:, width:], **arrays)
 
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""

@@ -21,9 +21,12 @@ raised to the measured excess and the NLP re-solved warm (at most ``max_backoffs
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import SimpleNamespace
 from typing import NamedTuple
 
@@ -45,6 +48,7 @@ from spctom_casadi.solvers.certify import (
     SolverInfo,
     certify_with_backoff,
 )
+from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.trajectory import Trajectory
 
 FAIL_STATUS = {
@@ -66,6 +70,7 @@ class IpoptInfo(SolverInfo):
     build_seconds: float = 0.0
     mesh: list[tuple[int, float]] = field(default_factory=list)
     guess: str = ""
+    nlp_code: str = ""  # which code evaluated the NLP: compiled C or the CasADi VM
 
 
 class NlpSymbols(NamedTuple):
@@ -75,6 +80,36 @@ class NlpSymbols(NamedTuple):
     w: ca.MX
     p: ca.MX
     g: ca.MX
+
+
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "print_time": False,
+    "ipopt.tol": 1e-9,
+    "ipopt.max_iter": 3000,
+    "ipopt.sb": "yes",
+    "ipopt.mu_strategy": "adaptive",
+    # MUMPS without its scaling, QAMD ordering, pivot tolerance 1e-8: the KKT rows are
+    # normalized already; Ipopt's own time per iteration 7.7 -> 5.2 ms on the elbow (issue
+    # 13's prototype), the UR5's cold solve 1.6 -> 0.7 s; the same status, T (8 digits) and
+    # iterations on the robustness --quick problems (benchmarks/bench_speed_results.md).
+    "ipopt.mumps_scaling": 0,
+    "ipopt.mumps_permuting_scaling": 0,
+    "ipopt.mumps_pivot_order": 2,
+    "ipopt.mumps_pivtol": 1e-8,
+}
+# A re-solve from the last solution and its multipliers (same limits: 1 iteration; jerk
+# limits x0.8 ... x1.2: 14-23 instead of 47-61 cold; without the multipliers the re-solve is
+# erratic). The pushes off the bounds are tiny: the start is already interior and optimal.
+WARM_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_bound_frac": 1e-6,
+    "ipopt.warm_start_slack_bound_push": 1e-6,
+    "ipopt.warm_start_slack_bound_frac": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.mu_init": 1e-6,
+}
 
 
 def coefficient_function(
@@ -87,9 +122,12 @@ def coefficient_function(
 
     Decision: the default is the spline through the exact values on a fine grid. The exact
     Function differentiated twice inside every Ipopt iteration costs several times more per
-    solve (benchmarks/bench_ipopt.py); the spline matches it to ~1e-8 relative
-    (tests/test_transcription.py), and every returned trajectory is certified against the
-    exact Functions by the dense check anyway.
+    solve (benchmarks/bench_ipopt.py); the spline's worst error is ~1e-7 of each
+    coefficient function's maximum (measured on 20001 points: 1.05e-7 elbow parabolic, 1.1e-8
+    circular, 5e-12 SCORBOT line; largest near the ends, where the fourth derivative is), its
+    motion times agree with the exact Function's to ~1e-8 (tests/test_transcription.py), and
+    every returned trajectory is certified against the exact Functions by the dense check
+    anyway.
     """
     if kind not in ("spline", "exact"):
         raise ValueError(f"coefficients must be 'exact' or 'spline', got {kind!r}")
@@ -101,9 +139,14 @@ def coefficient_function(
     grid = np.linspace(0.0, 1.0, knots)
     K2, K3 = _row_matrices(dyn.evaluate(grid), limits, lambda *c: np.stack(c, axis=2))
     flat = np.concatenate([K2.reshape(knots, -1), K3.reshape(knots, -1)], axis=1)
-    spline = ca.interpolant("K", "bspline", [grid], flat.ravel())  # output index fastest
+    # Only the coefficients that are not identically zero (no friction: S, e, f; joint
+    # velocity rows: P, R) go through the spline; the zeros stay constants, so the interval
+    # expressions and their derivatives drop those terms (a 6-axis arm: 84 -> 42 outputs).
+    live = np.flatnonzero(np.any(flat != 0.0, axis=0))
+    spline = ca.interpolant("K", "bspline", [grid], flat[:, live].ravel())  # output fastest
+    v = ca.SX.zeros(flat.shape[1])
     # the spline is zero outside its grid: clamp s (between-node points may overshoot 1)
-    v = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
+    v[live.tolist()] = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
     r2, r3 = K2.shape[1], K3.shape[1]
     K2s = ca.reshape(v[: 4 * r2], 4, r2).T
     K3s = ca.reshape(v[4 * r2 :], 6, r3).T
@@ -195,9 +238,15 @@ class Transcription:
         coefficients: str = "spline",
         ipopt_options: dict | None = None,
         limits: Limits | None = None,
+        compile="auto",
     ) -> None:
         """``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
-        time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py)."""
+        time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
+
+        ``compile``: the NLP functions as cached compiled C (:mod:`.compiled`): ``"auto"``
+        loads the cached library, else solves on the CasADi virtual machine and compiles in
+        the background for the next run; ``True`` compiles now (seconds); ``False`` never.
+        ``info["nlp_code"]`` of every result says which ran."""
         if intervals < 4:
             raise ValueError(f"need at least 4 intervals, got {intervals}")
         t0 = time.perf_counter()
@@ -211,10 +260,11 @@ class Transcription:
         K = coefficient_function(dynamics, self.template, coefficients)
         r2, r3 = K.size_out(0)[0], K.size_out(1)[0]
         self._r = (r2, r3)
-        self._build(_interval_function(K, r2, r3, fractions), ipopt_options or {})
+        interval = _interval_function(K, r2, r3, fractions)
+        self._build(interval, ipopt_options or {}, compile, coefficients)
         self.build_seconds = time.perf_counter() - t0
 
-    def _build(self, interval: ca.Function, options: dict) -> None:
+    def _build(self, interval: ca.Function, options: dict, compile, coefficients: str) -> None:
         N, (r2, r3) = self.N, self._r
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 1)  # mid2, rng2, mid3, rng3, margin
@@ -229,15 +279,43 @@ class Transcription:
         self._ng = (3 * N + N - 1, torque.numel(), jerk.numel())
         self.symbols = NlpSymbols(w, p, g)
         self.constraints = ca.Function("g", [w, p], [g])
-        opts = {
-            "ipopt.print_level": 0,
-            "print_time": False,
-            "ipopt.tol": 1e-9,
-            "ipopt.max_iter": 3000,
-            "ipopt.sb": "yes",
-            "ipopt.mu_strategy": "adaptive",
-        } | options
-        self.solver = ca.nlpsol("spctom", "ipopt", {"x": w, "p": p, "f": ca.sum2(H), "g": g}, opts)
+        self._options = IPOPT_OPTIONS | options
+        nlp = {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+        self._source = NlpSource(
+            nlp, self._code_description(options, coefficients), interval, compile
+        )
+        self.solver, self._cold_code = self._source.solver("spctom", self._options)
+        self._warm: tuple[ca.Function, str] | None = None
+        self._multipliers: tuple | None = None
+
+    def _code_description(self, options: dict, coefficients: str) -> str:
+        """What defines the generated C besides the interval Function: the grid, the
+        CasADi-level options, and the source of the code that assembles the NLP."""
+        dyn = self.dynamics
+        casadi_opts = {k: v for k, v in sorted(options.items()) if not k.startswith("ipopt.")}
+        return (
+            f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}_{'-'.join(self.kinds)}"
+            f"_{coefficients}_{casadi_opts}_{_source_hash()}"
+        )
+
+    def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
+        """One Ipopt call; ``warm`` starts from the stored multipliers of the last call (a
+        warm start that fails is redone cold from the same point)."""
+        lbx, ubx, lbg, ubg = bounds
+        args = {"x0": w0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        sol = None
+        if warm and self._multipliers is not None:
+            if self._warm is None:
+                self._warm = self._source.solver("spctom_warm", self._options | WARM_OPTIONS)
+            solver, self._code = self._warm
+            lam_x, lam_g = self._multipliers
+            sol = solver(**args, lam_x0=lam_x, lam_g0=lam_g)
+            self._stats = solver.stats()
+        if sol is None or not self._stats["success"]:
+            sol, self._code = self.solver(**args), self._cold_code
+            self._stats = self.solver.stats()
+        self._multipliers = (sol["lam_x"], sol["lam_g"])
+        return sol
 
     def _bounds(self, t_max: float):
         N, lay = self.N, self.layout
@@ -289,14 +367,12 @@ class Transcription:
         if max_time is not None:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
         lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
-        iterations = 0
+        iterations, warm = 0, guess is None
 
         def plan(margin: float) -> Trajectory:
-            nonlocal w0, iterations
-            sol = self.solver(
-                x0=w0, p=self.parameters(limits, margin), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
-            )
-            stats = self.solver.stats()
+            nonlocal w0, iterations, warm
+            sol = self._solve_nlp(w0, self.parameters(limits, margin), (lbx, ubx, lbg, ubg), warm)
+            stats, warm = self._stats, True  # a back-off re-solve starts warm
             iterations += int(stats["iter_count"])
             info = self._info(stats, iterations, margin, time.perf_counter() - t0)
             if not stats["success"]:
@@ -327,6 +403,7 @@ class Transcription:
             margin=margin,
             build_seconds=self.build_seconds,
             solve_seconds=seconds,
+            nlp_code=self._code,
         )
 
     def initial_point(self, guess: Trajectory) -> np.ndarray:
@@ -353,6 +430,13 @@ class Transcription:
             "ipopt",
             info=info,
         )
+
+
+@functools.cache
+def _source_hash() -> str:
+    """A hash of this module's source: the code that assembles the NLP (a conservative key
+    part: any edit here recompiles)."""
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
 
 
 def _check_limits(limits: Limits, n: int) -> None:

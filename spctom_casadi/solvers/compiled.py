@@ -1,0 +1,219 @@
+"""Compiled C code of CasADi Functions (the NLP's, the path dynamics'), cached as libraries.
+
+The CasADi virtual machine spends most of an Ipopt iteration of the elbow NLP (N = 200) in the
+constraint Jacobian and the Hessian of the Lagrangian, and ~0.3 ms per s-point in the exact
+path coefficients of a 6-axis arm; the same Functions generated as C and compiled are 3-5x
+(NLP) and ~25x (coefficients) faster (benchmarks/bench_speed.py). Compiling costs seconds (gcc
+on 0.4-6 MB of C), so a library is built once and kept in a user cache folder,
+``$XDG_CACHE_HOME/spctom_casadi`` (else ``~/.cache/spctom_casadi``), named by a key that
+hashes everything that defines the generated code: the caller's description (robot, path, N,
+limit kinds, the source of the code that assembles the NLP), the serialized CasADi Function
+(which holds the path and the coefficient data), the CasADi version, the compiler flags and
+this module's format.
+
+Modes (``compile=`` of :class:`~spctom_casadi.solvers.transcription.Transcription` and
+:class:`~spctom_casadi.problem.dynamics.PathDynamics`):
+
+- ``"auto"`` (default): load the cached library if it exists; otherwise run on the virtual
+  machine now, and if this problem was seen before (a marker file in the cache), compile in
+  the background (a detached gcc) so that the next run loads it: what is used twice gets
+  compiled, a one-off problem (a study's sweep, a test) costs nothing, and no run ever waits
+  for gcc (the second run pays 0.1-0.4 s for writing the C).
+- ``True``: compile now if not cached (seconds), then load.
+- ``False``: the virtual machine only.
+
+``SPCTOM_NO_COMPILE=1`` switches compiled code off everywhere (the tests pass either way).
+Without a C compiler (``$CC``, ``gcc`` or ``cc`` on PATH) every mode falls back to the
+virtual machine and says so once (a RuntimeWarning).
+
+Concurrency: a library is compiled under a temporary name and renamed into place (atomic on
+one file system), so two processes building the same key at once never load a half-written
+file (the second rename replaces an identical library). Background compiles are serialized by
+a lock file in the cache folder (``flock``, where present): one gcc at a time, however many
+processes ask, and a key finished meanwhile is not compiled again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+
+FORMAT = "1"  # bump when the way the code is generated or compiled changes
+CFLAGS = ("-O1", "-fPIC", "-shared")  # -O1: gcc 2-3x faster than -O2/-O3, same speed here
+NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_grad", "nlp_jac_g", "nlp_hess_l")
+VM, COMPILED = "virtual machine", "compiled"
+
+_warned = False
+
+
+def cache_dir() -> Path:
+    """The user cache folder of compiled libraries."""
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(root) / "spctom_casadi"
+
+
+def disabled() -> bool:
+    """True when ``SPCTOM_NO_COMPILE`` is set to anything but '' or '0'."""
+    return os.environ.get("SPCTOM_NO_COMPILE", "") not in ("", "0")
+
+
+def compiler() -> str | None:
+    """The C compiler to use ($CC, else gcc, else cc), or None (and a warning, once)."""
+    global _warned
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if cc is None and not _warned:
+        _warned = True
+        warnings.warn(
+            "spctom_casadi: no C compiler found ($CC, gcc, cc): running on the CasADi "
+            "virtual machine (the same results, several times slower)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    return cc
+
+
+def library_key(description: str, function: ca.Function) -> str:
+    """A file-name-safe key: the readable description and a hash of everything else."""
+    digest = hashlib.sha256()
+    for part in (FORMAT, ca.__version__, " ".join(CFLAGS), description, function.serialize()):
+        digest.update(part.encode())
+        digest.update(b"\0")
+    readable = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in description)
+    return f"{readable[:80]}-{digest.hexdigest()[:20]}"
+
+
+def cached_library(key: str) -> Path | None:
+    """The compiled library of ``key`` if it is in the cache."""
+    path = cache_dir() / f"{key}.so"
+    return path if path.is_file() else None
+
+
+def seen_before(key: str) -> bool:
+    """Whether ``key`` was asked for before; marks it as seen (an empty file in the cache)."""
+    marker = cache_dir() / f".{key}.seen"
+    if marker.exists():
+        return True
+    try:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.touch()
+    except OSError:  # a read-only cache: nothing is compiled in "auto" mode
+        pass
+    return False
+
+
+def _write_source(functions: list[ca.Function], folder: Path) -> Path:
+    gen = ca.CodeGenerator("spctom_code.c")
+    for fn in functions:
+        gen.add(fn)
+    gen.generate(str(folder) + os.sep)
+    return folder / "spctom_code.c"
+
+
+def build_library(functions: list[ca.Function], key: str, background: bool) -> Path | None:
+    """Generate the C of ``functions`` and compile it as the library of ``key``; with
+    ``background``, return None at once and let a detached, serialized shell compile."""
+    cc = compiler()
+    if cc is None:
+        return None
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="spctom_cc_"))
+    source = _write_source(functions, work)
+    final = folder / f"{key}.so"
+    tmp = folder / f".{key}.{os.getpid()}.{os.urandom(4).hex()}.so"
+    cmd = [cc, *CFLAGS, "-o", str(tmp), str(source)]
+    if background:
+        _start_background(cmd, tmp, final, work)
+        return None
+    try:
+        subprocess.run(cmd, check=True, capture_output=True)
+        os.replace(tmp, final)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+        tmp.unlink(missing_ok=True)
+    return final
+
+
+def _start_background(cmd: list[str], tmp: Path, final: Path, work: Path) -> None:
+    q = shlex.quote
+    job = (
+        f"[ -f {q(str(final))} ] || {{ {shlex.join(cmd)} && mv -f {q(str(tmp))} "
+        f"{q(str(final))}; }}; rm -rf {q(str(work))} {q(str(tmp))}"
+    )
+    lock = shutil.which("flock")
+    argv = ["sh", "-c", job]
+    if lock:
+        argv = [lock, str(final.parent / ".compile.lock"), *argv]
+    # a shell that starts the job in the background and exits at once: the job is detached
+    # (its own session, so a Ctrl-C of this program does not stop it) and outlives us
+    subprocess.run(
+        ["sh", "-c", '"$@" </dev/null >/dev/null 2>&1 &', "sh", *argv],
+        start_new_session=True,
+        check=False,
+    )
+
+
+def check_mode(mode) -> None:
+    if mode not in ("auto", True, False):
+        raise ValueError(f"compile must be 'auto', True or False, got {mode!r}")
+
+
+def compiled_function(fn: ca.Function, description: str, mode="auto") -> tuple[ca.Function, str]:
+    """``fn`` as compiled code from the cache (or compiled now / in the background, per
+    ``mode``), else ``fn`` itself on the virtual machine; and which of the two it is."""
+    check_mode(mode)
+    if mode is False or disabled():
+        return fn, VM
+    key = library_key(description, fn)
+    lib = cached_library(key)
+    if lib is None and (mode is True or seen_before(key)):
+        lib = build_library([fn], key, background=(mode == "auto"))
+    if lib is None:
+        return fn, VM
+    return ca.external(fn.name(), str(lib)), COMPILED
+
+
+class NlpSource:
+    """Where the Ipopt solvers of one NLP come from: the cached compiled library, or the
+    CasADi expressions on the virtual machine (compiled now or in the background, per
+    ``mode``).
+
+    ``nlp``: the nlpsol dict (x, p, f, g); ``description`` and ``key_function``: what defines
+    the generated code (see :func:`library_key`). Solvers with different Ipopt options (a
+    cold and a warm-start one) share the library.
+    """
+
+    def __init__(self, nlp: dict, description: str, key_function: ca.Function, mode) -> None:
+        check_mode(mode)
+        self.nlp, self.library, self.key, self._mode = nlp, None, None, mode
+        if mode is not False and not disabled():
+            self.key = library_key(description, key_function)
+
+    def solver(self, name: str, options: dict) -> tuple[ca.Function, str]:
+        """An Ipopt nlpsol with ``options`` and which code it runs; the first one built on the
+        virtual machine starts the compile (now, or in the background)."""
+        if self.library is None and self.key is not None:
+            self.library = cached_library(self.key)  # e.g. a background compile has ended
+        if self.library is not None:
+            return ca.nlpsol(name, "ipopt", str(self.library), options), COMPILED
+        solver = ca.nlpsol(name, "ipopt", self.nlp, options)
+        mode, self._mode = self._mode, False  # one compile per NLP
+        if mode is False or self.key is None or (mode == "auto" and not seen_before(self.key)):
+            return solver, VM
+        self.library = build_library(nlp_functions(solver), self.key, background=(mode == "auto"))
+        if self.library is None:
+            return solver, VM
+        return ca.nlpsol(name, "ipopt", str(self.library), options), COMPILED
+
+
+def nlp_functions(solver: ca.Function) -> list[ca.Function]:
+    """The solver's oracle and its derivative functions: what nlpsol loads from a library."""
+    return [solver.oracle()] + [solver.get_function(fn) for fn in NLP_FUNCTIONS]
