@@ -59,7 +59,9 @@ class Check:
 
     @property
     def worst(self) -> float:
-        return max(self.ratios.values())
+        """The largest ratio; a NaN ratio (a quantity that could not be evaluated) counts as
+        infinitely far over its limit, whatever its place among the kinds."""
+        return max((np.inf if np.isnan(r) else r for r in self.ratios.values()), default=0.0)
 
     @property
     def within_limits(self) -> bool:

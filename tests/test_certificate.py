@@ -28,7 +28,7 @@ from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.limits import KIND, Limits, limit_ratio
 from spctom_casadi.solvers.pctom import solve_pctom
 from spctom_casadi.solvers.quintic import solve_quintic
-from spctom_casadi.trajectory import DENSE_PER_INTERVAL, TOLERANCE, Trajectory
+from spctom_casadi.trajectory import DENSE_PER_INTERVAL, TOLERANCE, Check, Trajectory
 
 FRACTIONS = np.linspace(0.0, 1.0, DENSE_PER_INTERVAL + 1)  # the check's samples per interval
 KINDS_TESTED = ("torque", "torque_rate", "joint_velocity", "joint_acceleration", "joint_jerk")
@@ -367,3 +367,12 @@ def test_a_time_grid_changed_after_construction_is_refused(quintic):
     traj.t = traj.t.copy()
     traj.t[5] = traj.t[4]
     refused(traj, "time grid")
+
+
+@pytest.mark.parametrize("order", [("torque", "torque_rate"), ("torque_rate", "torque")])
+def test_a_nan_ratio_is_never_within_the_limits(order):
+    # Python's max() over [0.5, nan] or [nan, 0.5] returns whichever comes first: the check
+    # must not depend on the order of the kinds (a NaN torque rate after a sound torque).
+    ratios = dict(zip(order, (0.5, float("nan")), strict=True))
+    c = Check(ratios, {k: 0.0 for k in ratios}, samples=9, tolerance=1e-3)
+    assert c.worst == np.inf and not c.within_limits and not c.ok
