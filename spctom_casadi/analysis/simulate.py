@@ -9,10 +9,10 @@ The sign of the Coulomb term is smoothed by tanh with ``eps`` = 0.01 rad/s (0.57
 3 eps (|tanh| > 0.995) it is full Coulomb friction; near rest it acts as a stiff damper
 (F_c / eps = 200 N m s/rad) that stands in for stiction: a joint under an unbalanced torque
 tau < F_c creeps at ``eps atanh(tau / F_c)`` (below eps for tau < 0.76 F_c) instead of sticking.
-The Table 5.1 measures of the 2.0 s quintic move by < 0.3 % from eps = 0.01 to 3e-4 rad/s
-(measured). The ODE is integrated by a classical RK4 with ``substeps`` fixed steps per control
-period (10 by default: 0.5 ms, inside RK4's stability limit h < 2.78 J eps / F_c = 2.3 ms for
-the lightest SCORBOT link, J = 0.1656 kg m^2).
+The tracking measures of Table 5.1 are insensitive to eps at this size (a thirty times smaller
+eps moves them by a fraction of a percent). The ODE is integrated by a classical RK4 with
+``substeps`` fixed steps per control period (10 by default: 0.5 ms, inside RK4's stability
+limit h < 2.78 J eps / F_c = 2.3 ms for the lightest SCORBOT link, J = 0.1656 kg m^2).
 
 Controller: independent-joint PID at ``rate_hz`` (200 Hz) on the sampled joint positions,
 derivative by the backward difference of the error, zero-order hold, torque saturation::

@@ -10,7 +10,7 @@ Decision: near s* the root is evaluated through that factorization, with g a Tay
 polynomial whose coefficients are the exact (AD) derivatives of h at s*. This matters for
 numbers, not only for style: h near s* is computed by cancellation (absolute error ~1e-16
 against a value ~(s - s*)^2), and q''' from ``sqrt(h)`` directly loses ~1e-16 / |s - s*|^4,
-i.e. all digits at |s - s*| ~ 1e-4 (measured: 5e-8 at 0.01). The patch has order 16 and a
+i.e. all digits at |s - s*| ~ 1e-4. The patch has order 16 and a
 radius up to 0.05, shrunk until the Taylor tail is below 1e-14 (:func:`patch_radius`).
 """
 

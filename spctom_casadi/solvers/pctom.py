@@ -12,9 +12,9 @@ Each interval carries 4n linear rows in (x_i, u_i): the torque (2.42) at both of
 
 so both one-sided torques at every node obey the limits exactly; between the nodes the torque
 A(s) u + B(s) x(s) + Cg(s) is smooth and bulges past the chord by O(ds^2) only. The dense check
-of :meth:`Trajectory.certified` measures it: worst torque ratio 1 + 3e-5 at 1000 intervals and
-1 + 1.7e-4 at 250 on the thesis cases, inside its 1e-3 tolerance; on coarser grids
-(<~ 100 intervals) :func:`solve_pctom` backs off the limits by the measured excess and re-plans.
+of :meth:`Trajectory.certified` measures it (well inside its 0.1 % tolerance on the thesis's
+grids; ``benchmarks/robustness_results.md`` records the worst ratios); on coarse grids
+:func:`solve_pctom` backs off the limits by the measured excess and re-plans.
 The price of the two-ended rows is a first-order (O(ds)) conservative error in the motion time.
 
 1. Backward pass: the controllable sets K_i = [0, c_i], K_N = {0} (rest at s = 1). The upper
@@ -33,7 +33,7 @@ The result (a :class:`Trajectory`, sdd = u_i per step, sddd = 0, t from
 dt_i = 2 ds / (sd_i + sd_{i+1}), the exact step time for constant sdd) carries its
 diagnostics in ``info``, a :class:`PctomInfo`. The independent check against toppra's
 TOPPRA with the same two-ended discretization, on the same coefficients, gives the same
-motion times to 1e-5 s (benchmarks/bench_pctom.py).
+motion times (benchmarks/bench_pctom.py prints the difference).
 """
 
 from __future__ import annotations

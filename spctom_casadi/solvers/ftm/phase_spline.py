@@ -32,8 +32,8 @@ generally has no root of (A-8, A-9): the recursion arrives with sdd ~ -k^2 ds, b
   constant-jerk stop ``t = 3 ds / sd_{N-1}`` arriving with sdd = 0 (the two agree where the root
   disappears). sdd_0 >= 0 is chosen so that the steps carry no parasitic mode
   (:func:`_matched_march`): a jump of sdd at rest (allowed there by section 3.1), which shrinks
-  with the grid (0.29, 0.18, 0.08, 0.03 for 250, 1000, 3000, 10000 intervals on the parabolic
-  path). The motion time converges as the grid is refined (roughly like ds^0.75).
+  with the grid. The motion time converges as the grid is refined (the study
+  ``ftm_grid_sensitivity`` tabulates both).
 
 The parasitic mode (measured; the thesis does not mention it): A-10 makes sdd_{i+1} =
 2 (sd_{i+1} - sd_i) / t_i - sdd_i, which has a neutral alternating solution: an error e_i in sdd
@@ -350,8 +350,8 @@ class SplineProblem:
     taken as shrunk about their midpoints by this fraction (a back-off, 0 normally).
     ``cancel_mode``: choose sdd_0 so that the steps carry no parasitic mode (:func:`phase_steps`).
     The last evaluation is cached, so f and g at the same x cost one motion. With
-    ``cancel_mode`` the secant starts from the last answer, so f(x) is reproducible to its
-    tolerance only (~1e-7 s on the thesis's cases).
+    ``cancel_mode`` the secant starts from the last answer, so f(x) is reproducible to the
+    secant's tolerance only.
     """
 
     def __init__(
