@@ -7,7 +7,7 @@ Chapter 3 and Appendix A, run as in section 4.1:
    Table 4.6) and the normalizers of (3.6): its sd at the knots and its end slopes, the
    first-step secants ``sqrt(2 |sdd| / ds)`` with ds the reference grid's step (0.004 on the
    thesis's elbow grid of 250 intervals, 0.01 on its SCORBOT one of 100; docs/method.md#end-slopes).
-2. The motion time and the limits of a spline come from :class:`~.spline.SplineProblem`
+2. The motion time and the limits of a spline come from :class:`~.phase_spline.SplineProblem`
    (A-8..A-14 on the s grid ``grid``; the end model ``end_model``).
 3. Multi-start (section 4.1): four initial guesses (the thesis does not print its guesses:
    ``x = c (1, ..., 1)`` with c = 0.3, 0.5, 0.7, 0.9), each minimized by the FTM
