@@ -23,9 +23,16 @@ bisection line search toward the point it came from (reflection: toward the refl
 stopping before the centroid; expansion: toward the reflection point; contraction: toward its
 origin). With equality constraints the trial point is first moved by minimizing T from it, as
 Paviani and Himmelblau do (no line search lands in the thin band ``|h| <= Phi`` around a
-curved surface). Vertices left nonfeasible by a shrink or a tightening of Phi are walked
-toward ``safe_point`` in small fixed steps (Figure A.1(d)); without a safe point (or if the walk
+curved surface), then pulled back toward the trial point by a short bisection (the
+T-minimization may land anywhere in the band, and the f it loses there stalls the polyhedron
+short of the optimum). Vertices left nonfeasible by a shrink or a tightening of Phi are walked
+toward ``safe_point`` in steps that start small and double (Figure A.1(d)), so that a vertex
+just outside the band is not moved deep inside it; without a safe point (or if the walk
 fails), T is minimized by a short Nelder-Mead started at the vertex until ``T <= Phi(k)``.
+
+Restarts (a Nelder-Mead polyhedron can collapse against the constraints) are local
+refinements: from the best point, a polyhedron and a Phi(0) a tenth of the first pass's,
+randomly rotated. A full-size restart is a new global search whose result is a random draw.
 """
 
 from __future__ import annotations
@@ -40,8 +47,10 @@ import numpy as np
 
 VectorFn = Callable[[np.ndarray], Sequence[float] | np.ndarray | float]
 _RHO, _CHI, _GAMMA, _SIGMA = 1.0, 2.0, 0.5, 0.5  # Nelder-Mead coefficients
-_BISECTIONS = 8  # bisection steps per line search (resolution 1/256 of the segment)
-_SAFE_STEPS = 10  # a walk to the safe point: 10 steps of fixed length, then 10 reaching it
+_BISECTIONS = 6  # bisection steps per line search (resolution 1/64 of the segment)
+_PULLBACK_BISECTIONS = 2  # pull-back of a T-minimized point toward its trial point
+_WALK_FIRST = 4  # the safe-point walk starts with a step of scale / 2^4, then doubles it
+_RESTART_SCALE = 0.1  # a restart's polyhedron side and Phi(0), relative to the first pass's
 _PATIENCE = 1  # passes in a row without improvement before stopping
 _INNER_EVALS_PER_DIM = 60  # budget of one T-minimization: 60 (n + 1) evaluations
 _START_ROUNDS = 10  # T-minimization rounds allowed to make x0 near-feasible
@@ -156,12 +165,14 @@ def _norm(v: np.ndarray) -> float:
     return math.sqrt(float((v * v).sum()))
 
 
-def _bisect(ev: _Context, anchor: np.ndarray, trial: np.ndarray, ok) -> _Point | None:
+def _bisect(
+    ev: _Context, anchor: np.ndarray, trial: np.ndarray, ok, steps: int = _BISECTIONS
+) -> _Point | None:
     """Line search by bisection on ``anchor + s (trial - anchor)``: the accepted point with the
-    largest s, or None (Figure A.1(a)-(c)). s >= 2^-8 > 0: a reflection, searched from the
+    largest s, or None (Figure A.1(a)-(c)). s >= 2^-steps > 0: a reflection, searched from the
     centroid, stops before it, and the polyhedron keeps its dimension (section A.3)."""
     lo, hi, found = 0.0, 1.0, None
-    for _ in range(_BISECTIONS):
+    for _ in range(steps):
         mid = 0.5 * (lo + hi)
         p = ev(anchor + mid * (trial - anchor))
         if ok(p):
@@ -183,12 +194,16 @@ def _line_search(ev: _Context, ok) -> Replace:
 def _projection(ev: _Context, s: _State) -> Replace:
     """Paviani-Himmelblau replacement, used when there are equality constraints (a line search
     cannot land in the thin band |h| <= Phi around a curved surface): minimize T from the
-    trial point, falling back to the line search."""
+    trial point, then take the accepted point nearest the trial point on the segment back to
+    it (``_PULLBACK_BISECTIONS`` bisections); if T cannot be brought into Phi, the line search."""
 
     def replace(anchor: np.ndarray, p: _Point) -> _Point | None:
         scale = max(0.5 * _spread(s.simplex) / len(s.simplex), 1e-12)
+        ok = lambda z: z.t <= s.phi  # noqa: E731
         q = _minimize_violation(ev, p, s.phi, scale) if math.isfinite(p.t) else p
-        return q if q.t <= s.phi else _bisect(ev, anchor, p.x, lambda z: z.t <= s.phi)
+        if not ok(q):
+            return _bisect(ev, anchor, p.x, ok)
+        return _bisect(ev, q.x, p.x, ok, _PULLBACK_BISECTIONS) or q
 
     return replace
 
@@ -248,16 +263,19 @@ def _minimize_violation(ev: _Context, p: _Point, phi: float, scale: float) -> _P
 
 
 def _walk_to_safe(ev: _Context, p: _Point, phi: float, scale: float) -> _Point | None:
-    """Move a vertex toward the safe point until accepted (Figure A.1(d)): ``_SAFE_STEPS``
-    steps of the fixed length ``scale``, then ``_SAFE_STEPS`` equal steps to the safe point."""
+    """Move a vertex toward the safe point until accepted (Figure A.1(d)): the first step is
+    ``scale / 2^_WALK_FIRST`` long, each next one reaches twice as far, the last one reaches
+    the safe point. A vertex just outside the band lands near its edge (a fixed step of the
+    polyhedron's size would throw it deep inside, losing f it had, which on the unit disc
+    stalled the search 3e-4 short of the optimum)."""
     d = ev.safe - p.x
     dist = _norm(d)
     if dist == 0.0:
         return None
-    near = min(1.0, _SAFE_STEPS * scale / dist)
-    fracs = [near * j / _SAFE_STEPS for j in range(1, _SAFE_STEPS + 1)]
-    fracs += [near + (1.0 - near) * j / _SAFE_STEPS for j in range(1, _SAFE_STEPS + 1)]
-    for frac in dict.fromkeys(fracs):  # ordered, without repeats
+    first = scale * 2.0**-_WALK_FIRST / dist
+    fracs = [first * 2.0**j for j in range(int(math.log2(1.0 / first)) + 1)] if first < 1 else []
+    fracs.append(1.0)
+    for frac in fracs:
         q = ev(p.x + frac * d)
         if q.t <= phi:
             return q
@@ -320,6 +338,7 @@ class _State:
     history: list[float] = field(default_factory=list)
     k: int = 0  # iterations, summed over the passes
     best: _Point | None = None  # best point of the converged passes
+    pass_start: int = 0  # s.k at the start of the current pass
 
 
 def _search(ev: _Context, s: _State, kappa: float, tol: float, max_iterations: int, progress):
@@ -335,7 +354,7 @@ def _search(ev: _Context, s: _State, kappa: float, tol: float, max_iterations: i
             return "infeasible", "no vertex could be made near-feasible"
         if _converged(s.simplex, size, s.phi, tol):
             return "converged", "tolerance met"
-        if s.k >= max_iterations:
+        if s.k - s.pass_start >= max_iterations:
             return "max_iterations", "iteration limit reached"
         if _nm_step(s.simplex, ev, key, ok, replace):
             _restore_all(ev, s.simplex, s.phi)
@@ -348,13 +367,17 @@ def _search(ev: _Context, s: _State, kappa: float, tol: float, max_iterations: i
 
 def _passes(ev: _Context, s: _State, x0: np.ndarray, step: float, phi0: float, tol: float, run):
     """FTM passes: a converged pass is restarted from the best point so far with a fresh
-    polyhedron and Phi(0) (a Nelder-Mead polyhedron can collapse against the constraints),
-    until ``_PATIENCE`` passes in a row improve f by no more than ``tol (1 + |f|)``."""
+    polyhedron (a Nelder-Mead polyhedron can collapse against the constraints), its side and
+    Phi(0) ``_RESTART_SCALE`` times the first pass's (a local refinement, not a new global
+    search), until ``_PATIENCE`` passes in a row improve f by no more than ``tol (1 + |f|)``.
+    ``max_iterations`` bounds each pass (``s.pass_start``)."""
     x, fails = x0, 0
     for npass in itertools.count(1):
-        s.phi = phi0
+        s.pass_start = s.k
+        size = 1.0 if npass == 1 else _RESTART_SCALE
+        s.phi = phi0 * size
         rotation = None if npass == 1 else _random_rotation(ev.rng, x.size)
-        s.simplex = _start(ev, x, step, s.phi, rotation)
+        s.simplex = _start(ev, x, step * size, s.phi, rotation)
         if s.simplex[0].t > s.phi:
             if s.best is None:
                 return "infeasible", "x0 could not be made near-feasible"
@@ -415,9 +438,11 @@ def minimize_ftm(
     Stopping rule: a pass converges when ``kappa sum ||x_i - x_centr|| <= tol`` (so Phi(k) <=
     tol, every vertex near-feasible within tol) and the vertex f values agree to
     ``tol (1 + |f|)``. It is then restarted from its best point with a fresh, randomly rotated
-    polyhedron and Phi(0) (a Nelder-Mead polyhedron can collapse against the constraints);
-    status "converged" once a pass improves f by no more than ``tol (1 + |f|)``. Otherwise
-    "max_iterations" (summed over the passes), "max_evaluations", "infeasible" (no vertex
+    polyhedron of side ``step / 10`` and Phi(0) = ``phi0 / 10`` (a Nelder-Mead polyhedron can
+    collapse against the constraints; the restart refines locally); status "converged" once
+    a pass improves f by no more than ``tol (1 + |f|)``. Otherwise "max_iterations" (a pass
+    took ``max_iterations`` iterations; ``iterations`` sums the passes), "max_evaluations"
+    (summed over the passes), "infeasible" (no vertex
     could be made near-feasible) or "interrupted" (KeyboardInterrupt); the best point so far
     is returned. ``rng`` (seed or Generator; None means seed 0) draws the rotations and the
     orientation of the T-minimization simplices, the only random choices: a seed fixes the run.
