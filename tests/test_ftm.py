@@ -5,11 +5,12 @@ Tolerances. The FTM is a Nelder-Mead search: derivative-free, linearly convergen
 polyhedron tends to stall where several constraints are active, which the restarts only partly
 cure. Where the optimum is a smooth point (Rosenbrock, HS6, HS35, the unit disc) it is met to
 about sqrt(tol) or better, and the tests ask for that. Where two or more constraints are active
-at the optimum (Rosen-Suzuki, HS71) the bounds are about twice the worst error of the converged
-runs over seeds 0-9, and far below the distance to any wrong answer (the unconstrained
-Rosen-Suzuki minimum is f = -79.9; HS71 starts at f = 16, infeasible). Every run
-is deterministic (default seed 0), so a bound is never met by luck on one run and missed on
-the next.
+at the optimum (Rosen-Suzuki, HS71) the bounds are above the worst error over seeds 0-19,
+and far below the distance to any wrong answer (the unconstrained Rosen-Suzuki minimum is
+f = -79.9; HS71 starts at f = 16, infeasible). Every run is deterministic (default seed 0) and
+identical under every OpenBLAS kernel (the optimizer and these constraints use no BLAS), and
+each bound holds for every seed 0-19 ("observed" figures are the worst over those seeds), so
+a bound is never met by luck of the seed.
 """
 
 import importlib.util
@@ -91,7 +92,7 @@ def violation(x, g=None, h=None):
 
 def test_rosenbrock_unconstrained():
     # Smooth unconstrained minimum: Nelder-Mead meets x* = (1, 1) to ~sqrt(tol) = 1e-3 at worst;
-    # observed 8e-7. 1e-4 keeps a margin of 100 and would catch a stall in the valley.
+    # observed 6.6e-7. 1e-4 keeps a margin of 100 and would catch a stall in the valley.
     rosen = lambda x: 100 * (x[1] - x[0] ** 2) ** 2 + (1 - x[0]) ** 2  # noqa: E731
     r = minimize_ftm(rosen, [-1.2, 1.0])
     assert isinstance(r, FTMResult) and r.status == "converged"
@@ -103,8 +104,8 @@ def test_rosenbrock_unconstrained():
 
 
 def test_rosen_suzuki():
-    # Two constraints active at x*: |f + 44| = 3.0e-3 and |x - x*| = 1.8e-2 (seed 0), at most
-    # 1.7e-2 and 6.4e-2 over seeds 0-9. Bounds 0.05 (1e-3 relative) and 0.1.
+    # Two constraints active at x*: |f + 44| and |x - x*| at most 1.35e-2 and 4.6e-2 over seeds
+    # 0-19. Bounds 0.05 (1e-3 relative) and 0.1.
     r = minimize_ftm(rosen_suzuki_f, np.zeros(4), inequality=rosen_suzuki_g)
     assert r.status == "converged", r.message
     assert abs(r.f + 44.0) < 0.05
@@ -114,9 +115,10 @@ def test_rosen_suzuki():
 
 
 def test_hs71_with_equality():
-    # An equality and two active inequalities (x1 = 1, x1 x2 x3 x4 = 25). Seed 0: |f - f*| =
-    # 1.3e-4, |x - x*| = 1.2e-2; the converged runs of seeds 0-9 are within 2.7e-3 and 5.4e-2
-    # (2 of the 10 stop at max_iterations = 2000 instead). Bounds 5e-3 (3e-4 relative), 0.1.
+    # An equality and two active inequalities (x1 = 1, x1 x2 x3 x4 = 25). Every seed 0-19
+    # converges, within 1.4e-3 in f and 3.9e-2 in x (before the pull-back of the projection and
+    # the local restarts: up to 2.8e-2, 4 of the 20 seeds failing). Bounds 5e-3 (3e-4
+    # relative), 0.1: the distance from x* along the active edge grows as sqrt(|f - f*|).
     r = minimize_ftm(hs71_f, [1.0, 5.0, 5.0, 1.0], inequality=hs71_g, equality=hs71_h)
     assert r.status == "converged", r.message
     assert abs(r.f - HS71_F) < 5e-3
@@ -126,7 +128,7 @@ def test_hs71_with_equality():
 
 def test_hs6_curved_equality():
     # HS6: min (1 - x1)^2 s.t. 10 (x2 - x1^2) = 0 from (-1.2, 1); f* = 0 at (1, 1). A smooth
-    # point on a curved manifold: observed |x - x*| = 3e-7 over 10 seeds, bound 1e-4.
+    # point on a curved manifold: observed |x - x*| = 2.6e-7 over seeds 0-19, bound 1e-4.
     h = lambda x: [10 * (x[1] - x[0] ** 2)]  # noqa: E731
     r = minimize_ftm(lambda x: (1 - x[0]) ** 2, [-1.2, 1.0], equality=h)
     assert r.status == "converged"
@@ -136,7 +138,8 @@ def test_hs6_curved_equality():
 
 def test_hs35_linear_constraint():
     # HS35: quadratic, one active linear constraint; f* = 1/9 at (4/3, 7/9, 4/9). Observed
-    # |f - f*| <= 2e-7 and |x - x*| <= 1.3e-4 over 10 seeds; bounds 1e-5 and 2e-3.
+    # |f - f*| <= 2.6e-6 and |x - x*| <= 1.2e-3 over seeds 0-19; bounds 1e-5 and 2e-3 (the
+    # minimum is flat along the constraint: |x - x*| ~ sqrt(|f - f*|)).
     def f(x):
         a, b, c = x
         return 9 - 8 * a - 6 * b - 4 * c + 2 * a * a + 2 * b * b + c * c + 2 * a * b + 2 * a * c
@@ -153,7 +156,8 @@ def test_hs35_linear_constraint():
 
 def test_infeasible_start_is_driven_feasible():
     # x0 = (3, 3, 3, 3) violates all three Rosen-Suzuki constraints (T(x0) = 38); the
-    # T-minimization must bring it into Phi(0) and the search to the optimum (bounds as above).
+    # T-minimization must bring it into Phi(0) and the search to the optimum (bounds as above;
+    # observed 3.0e-2 in f and 8.4e-2 in x, seed 17 the worst of 0-19).
     x0 = np.full(4, 3.0)
     assert violation(x0, rosen_suzuki_g) == pytest.approx(38.0)
     r = minimize_ftm(rosen_suzuki_f, x0, inequality=rosen_suzuki_g)
@@ -162,17 +166,21 @@ def test_infeasible_start_is_driven_feasible():
     assert np.max(np.abs(r.x - RS_X)) < 0.1
 
 
-def test_safe_point_walk():
+@pytest.mark.parametrize("rng", [0, 1, 2, 3])
+def test_safe_point_walk(rng):
     # Max x1 + x2 in the unit disc from the infeasible (2, 2), with the origin as safe point:
     # the first repair is the walk toward the origin (points on the segment), and the optimum
-    # (1, 1)/sqrt(2) is met to ~sqrt(tol) (observed 4e-3 in x, 2e-5 in f).
+    # (1, 1)/sqrt(2) is met: observed 5.2e-7 in f and 2.0e-4 in x over seeds 0-19 (a smooth
+    # optimum on one active constraint, f error ~ |x - x*|^2 along it). A walk in fixed steps
+    # of the polyhedron's size stalled 4.6e-4 short in f for 18 of those 20 seeds.
     seen = []
 
     def f(x):
         seen.append(x.copy())
         return -(x[0] + x[1])
 
-    r = minimize_ftm(f, [2.0, 2.0], inequality=lambda x: [1 - np.sum(x * x)], safe_point=[0.0, 0.0])
+    g = lambda x: [1 - np.sum(x * x)]  # noqa: E731
+    r = minimize_ftm(f, [2.0, 2.0], inequality=g, safe_point=[0.0, 0.0], rng=rng)
     assert r.status == "converged" and r.feasible
     assert np.allclose(seen[1], seen[1][0]) and 0 < seen[1][0] < 2  # on the way to the origin
     assert abs(r.f + math.sqrt(2)) < 1e-4
