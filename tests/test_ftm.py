@@ -136,16 +136,18 @@ def test_hs6_curved_equality():
     assert r.f < 1e-8 and abs(h(r.x)[0]) <= TOL
 
 
-def test_hs35_linear_constraint():
+@pytest.mark.parametrize("rng", range(20))  # 0.1 s a seed
+def test_hs35_linear_constraint(rng):
     # HS35: quadratic, one active linear constraint; f* = 1/9 at (4/3, 7/9, 4/9). Observed
     # |f - f*| <= 2.6e-6 and |x - x*| <= 1.2e-3 over seeds 0-19; bounds 1e-5 and 2e-3 (the
-    # minimum is flat along the constraint: |x - x*| ~ sqrt(|f - f*|)).
+    # minimum is flat along the constraint: |x - x*| ~ sqrt(|f - f*|)). Full-size restarts
+    # (side step, Phi(0) = 0.2) missed the f bound for seed 10 (1.8e-5).
     def f(x):
         a, b, c = x
         return 9 - 8 * a - 6 * b - 4 * c + 2 * a * a + 2 * b * b + c * c + 2 * a * b + 2 * a * c
 
     g = lambda x: np.concatenate(([3 - x[0] - x[1] - 2 * x[2]], x))  # noqa: E731
-    r = minimize_ftm(f, [0.5, 0.5, 0.5], inequality=g)
+    r = minimize_ftm(f, [0.5, 0.5, 0.5], inequality=g, rng=rng)
     assert r.status == "converged"
     assert abs(r.f - 1 / 9) < 1e-5
     assert np.allclose(r.x, [4 / 3, 7 / 9, 4 / 9], atol=2e-3)
@@ -166,7 +168,7 @@ def test_infeasible_start_is_driven_feasible():
     assert np.max(np.abs(r.x - RS_X)) < 0.1
 
 
-@pytest.mark.parametrize("rng", [0, 1, 2, 3])
+@pytest.mark.parametrize("rng", range(20))  # 0.05 s a seed
 def test_safe_point_walk(rng):
     # Max x1 + x2 in the unit disc from the infeasible (2, 2), with the origin as safe point:
     # the first repair is the walk toward the origin (points on the segment), and the optimum
