@@ -10,6 +10,7 @@ Examples::
                  --limits fast --csv plan.csv --rate 200
     spctom simulate --robot scorbot --path line --method ipopt --limits low
     spctom study all --out results/
+    spctom batch jobs.toml --out out/batch
 
 Exit status: 0 success, 2 bad input, 3 no plan (the solver's status is printed).
 """
@@ -19,12 +20,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from spctom_casadi import solvers
+from spctom_casadi.batch.problem import failure_report, solve_problem
 from spctom_casadi.errors import PathError, PlanningError
 from spctom_casadi.model.files import (
     ModelFileError,
@@ -109,7 +110,12 @@ def cmd_coefficients(args) -> int:
 def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
     """The CLI's options for one solver; every solver returns a certified Trajectory or
     raises PlanningError (:func:`spctom_casadi.solvers.solve`)."""
-    options = {
+    return solvers.solve(method, dyn, limits, **solver_options(method, args))
+
+
+def solver_options(method: str, args) -> dict:
+    """The solver keywords the command-line flags give."""
+    return {
         "pctom": {"n_grid": args.grid or 1000},
         "ipopt": {
             "intervals": args.intervals,
@@ -119,7 +125,6 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
         },
         "ftm": {"progress": _progress},
     }.get(method, {})
-    return solvers.solve(method, dyn, limits, **options)
 
 
 def summary_line(traj: Trajectory) -> str:
@@ -135,30 +140,16 @@ def summary_line(traj: Trajectory) -> str:
 
 def cmd_solve(args) -> int:
     dyn, limits = _problem(args)
-    t0 = time.perf_counter()
-    try:
-        traj = solve(args.method, dyn, limits, args)
-    except PlanningError as err:
-        print(f"no plan: {err}", file=sys.stderr)
-        _write_failure(args, dyn, limits, err)
+    outcome = solve_problem(dyn, limits, args.method, solver_options(args.method, args))
+    if not outcome.ok:
+        print(f"no plan: {outcome.status}: {outcome.message}", file=sys.stderr)
+        if args.json:
+            report = failure_report(dyn, limits, args.method, outcome)
+            FsPath(args.json).write_text(json.dumps(report, indent=2, default=str))
         return EXIT_NO_PLAN
-    traj.info.setdefault("wall_seconds", time.perf_counter() - t0)
-    print(summary_line(traj))
-    _export(traj, args)
+    print(summary_line(outcome.trajectory))
+    _export(outcome.trajectory, args)
     return 0
-
-
-def _write_failure(args, dyn, limits, err: PlanningError) -> None:
-    if args.json:
-        report = {
-            "robot": dyn.robot.name,
-            "path": dyn.path.name,
-            "limits": limits.name,
-            "method": args.method,
-            "status": str(err.status),
-            "message": err.message,
-        }
-        FsPath(args.json).write_text(json.dumps(report, indent=2, default=str))
 
 
 def _export(traj: Trajectory, args) -> None:
@@ -210,6 +201,24 @@ def cmd_study(args) -> int:
     from spctom_casadi.studies.runner import run_studies
 
     return run_studies(args.name, FsPath(args.out), progress=_progress)
+
+
+def cmd_batch(args) -> int:
+    from spctom_casadi import batch
+
+    result = batch.run(
+        args.jobs,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        retry_failed=args.retry_failed,
+        force=args.force,
+        progress=not args.quiet,
+    )
+    for row in result.failed:
+        print(f"{row['job']}: {row['status']}: {row['message']}", file=sys.stderr)
+    print(f"batch: {result.counts()}; wrote {', '.join(map(str, result.files))}")
+    return EXIT_NO_PLAN if result.failed else 0
 
 
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
@@ -286,7 +295,23 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("name", help="study name or 'all'")
     p.add_argument("--out", default="results", help="output folder (default results/)")
+    _add_batch(add)
     return ap
+
+
+def _add_batch(add) -> None:
+    p = add(
+        "batch",
+        "plan every job of a TOML or CSV job file (resumable; local cores or Dask)",
+        "spctom batch jobs.toml --out out/batch   # README: the job file format",
+    )
+    p.add_argument("jobs", help="job file (.toml with [[job]] tables, or .csv)")
+    p.add_argument("--out", required=True, help="output folder (plans/, summary.csv)")
+    p.add_argument("--workers", type=int, help="local processes (default: every core)")
+    p.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--retry-failed", action="store_true", help="solve failed jobs again")
+    p.add_argument("--force", action="store_true", help="solve every job again")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 COMMANDS = {
@@ -295,6 +320,7 @@ COMMANDS = {
     "solve": cmd_solve,
     "simulate": cmd_simulate,
     "study": cmd_study,
+    "batch": cmd_batch,
 }
 
 

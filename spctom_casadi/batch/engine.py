@@ -1,0 +1,152 @@
+"""Where batch work runs: this process, a local process pool, or a Dask cluster.
+
+One interface for the three (:class:`Engine`): tasks (a picklable function and its
+arguments, optionally ``after`` other tasks) go in, ``(task, value, error)`` come out as they
+finish. The scheduling itself is the existing engines' (``concurrent.futures`` and
+``dask.distributed``); the only logic here is holding a task back until the tasks it comes
+after have finished, and stopping promptly: on Ctrl-C (or any error in the caller) the local
+workers are terminated and the cluster's futures cancelled, so no task is left running.
+
+Local workers ignore SIGINT: a Ctrl-C at the terminal reaches the whole process group, and
+it is the batch, not each worker, that decides what an interrupt does.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import uuid
+from collections.abc import Callable, Iterable, Iterator
+from concurrent import futures
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Task:
+    """``fn(*args)`` on some worker, started once every task named in ``after`` is done."""
+
+    key: str
+    fn: Callable
+    args: tuple = ()
+    after: tuple[str, ...] = ()
+
+
+def default_workers() -> int:
+    """The local cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+class _Now:
+    """A task run in this process when it is waited for (the serial engine's future)."""
+
+    def __init__(self, task: Task) -> None:
+        self.task, self.value, self.error = task, None, None
+
+    def run(self) -> None:
+        try:
+            self.value = self.task.fn(*self.task.args)
+        except Exception as err:  # handed to the caller like a worker's exception
+            self.error = err
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Engine:
+    """Runs tasks: in this process (``workers=1``), on a process pool of ``workers`` local
+    processes (default: every core), or on the Dask cluster at ``scheduler`` (an address such
+    as ``tcp://host:8786``, or a ``distributed.Client``). Use it as a context manager."""
+
+    def __init__(self, workers: int | None = None, scheduler=None) -> None:
+        self.workers = workers or default_workers()
+        self.scheduler = scheduler
+        self._pool = self._client = None
+        self._own_client = False
+
+    @property
+    def kind(self) -> str:
+        if self.scheduler is not None:
+            return "dask"
+        return "serial" if self.workers == 1 else "pool"
+
+    def __enter__(self) -> Engine:
+        if self.kind == "dask":
+            self._client, self._own_client = _dask_client(self.scheduler)
+        elif self.kind == "pool":
+            self._pool = futures.ProcessPoolExecutor(self.workers, initializer=_ignore_sigint)
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if self._pool is not None:
+            if exc_type is not None:
+                _terminate(self._pool)
+            self._pool.shutdown(wait=exc_type is None, cancel_futures=True)
+        if self._own_client:
+            self._client.close()
+
+    def run(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, object, BaseException | None]]:
+        """Each task's ``(task, value, error)`` as it finishes (``error`` None on success)."""
+        waiting = {t.key: t for t in tasks}
+        keys, finished, running = set(waiting), set(), {}
+        try:
+            while waiting or running:
+                for key, t in list(waiting.items()):
+                    if all(a in finished or a not in keys for a in t.after):
+                        running[self._submit(t)] = t
+                        del waiting[key]
+                for handle in self._wait(list(running)):
+                    task = running.pop(handle)
+                    finished.add(task.key)
+                    yield (task, *self._outcome(handle))
+        finally:
+            if running and self._client is not None:  # interrupted: stop the cluster's work
+                self._client.cancel(list(running))
+
+    def _submit(self, task: Task):
+        if self._pool is not None:
+            return self._pool.submit(task.fn, *task.args)
+        if self._client is not None:
+            key = f"spctom-{task.key}-{uuid.uuid4().hex[:8]}"
+            return self._client.submit(task.fn, *task.args, key=key, pure=False)
+        return _Now(task)
+
+    def _wait(self, handles: list) -> list:
+        if self._pool is not None:
+            return list(futures.wait(handles, return_when=futures.FIRST_COMPLETED).done)
+        if self._client is not None:
+            from distributed import wait
+
+            return list(wait(handles, return_when="FIRST_COMPLETED").done)
+        handles[0].run()
+        return handles[:1]
+
+    @staticmethod
+    def _outcome(handle) -> tuple[object, BaseException | None]:
+        if isinstance(handle, _Now):
+            return handle.value, handle.error
+        try:
+            return handle.result(), None
+        except Exception as err:  # a task's own failure, or its worker's death
+            return None, err
+
+
+def _terminate(pool: futures.ProcessPoolExecutor) -> None:
+    """Stop the workers now, not after their running task (Ctrl-C must be prompt)."""
+    if hasattr(pool, "terminate_workers"):  # Python 3.14
+        pool.terminate_workers()
+        return
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.terminate()
+
+
+def _dask_client(scheduler):
+    try:
+        from distributed import Client
+    except ImportError as err:
+        raise ImportError(
+            "a Dask scheduler needs dask.distributed: pip install 'spctom_casadi[cluster]'"
+        ) from err
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    return Client(scheduler), True

@@ -1,0 +1,128 @@
+"""``spctom batch`` and :func:`spctom_casadi.batch.run`: every job of a list, solved once.
+
+Resuming: a job whose record carries today's input fingerprint (job fields, model file
+texts, package version) is not solved again: a failure stays a failure, a success is
+re-certified by the dense check on its stored plan (a worker's task too) and solved again
+only if that fails. So a re-run after Ctrl-C or a crash does only what is left.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from spctom_casadi.batch.engine import Engine, Task
+from spctom_casadi.batch.jobs import Job, read_jobs
+from spctom_casadi.batch.store import Store, summary_row
+from spctom_casadi.batch.work import BAD_INPUT, ERROR, JobResult, run_job
+
+
+@dataclass
+class Batch:
+    """The outcome of :func:`run`: one summary row per job (job order), and the files."""
+
+    rows: list[dict]
+    files: list[Path]
+
+    @property
+    def failed(self) -> list[dict]:
+        return [r for r in self.rows if r["status"] != "success"]
+
+    def counts(self) -> str:
+        runs = [r["run"] for r in self.rows]
+        return (
+            f"{len(self.rows)} jobs: {len(self.rows) - len(self.failed)} planned "
+            f"({runs.count('resumed')} resumed), {len(self.failed)} without a plan"
+        )
+
+
+def run(
+    jobs: str | Path | list[Job],
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler=None,
+    retry_failed: bool = False,
+    force: bool = False,
+    progress: bool = True,
+) -> Batch:
+    """Solve every job (a job file or a list of :class:`Job`) into ``out``.
+
+    ``workers``: local processes (default: every core; 1 runs in this process);
+    ``scheduler``: a Dask scheduler address or ``distributed.Client`` instead;
+    ``retry_failed``: solve again the jobs whose last result was a failure; ``force``: solve
+    everything again. On Ctrl-C the summary of what is done is written and
+    KeyboardInterrupt re-raised.
+    """
+    jobs = read_jobs(jobs) if isinstance(jobs, str | Path) else list(jobs)
+    store = Store(out)
+    store.remove_temporaries()
+    rows: dict[str, dict] = {}
+    tasks = []
+    for job in _grouped_by_model(jobs):
+        task, row = _plan(job, store, retry_failed, force)
+        if task is None:
+            rows[job.name] = row
+        else:
+            tasks.append(task)
+    bar = _bar(len(jobs), len(rows), progress)
+    try:
+        with Engine(workers, scheduler) as engine:
+            for task, result, error in engine.run(tasks):
+                rows[task.key] = _finish(task, result, error, store)
+                _advance(bar, rows)
+    finally:
+        bar.close()
+        ordered = [rows.get(j.name) or summary_row(j.name, None, "not run") for j in jobs]
+        files = store.write_summary(ordered)
+    return Batch(ordered, files)
+
+
+def _plan(job: Job, store: Store, retry_failed: bool, force: bool):
+    """(task to run, None), or (None, summary row) for a job that needs no work."""
+    try:
+        fingerprint = job.fingerprint()
+    except (ValueError, OSError) as err:  # a model file is missing: reported, retried next run
+        return None, summary_row(job.name, {"status": BAD_INPUT, "message": str(err)}, "solved")
+    record = None if force else store.record(job.name)
+    previous = None
+    if record is not None and record.get("fingerprint") == fingerprint:
+        if record.get("status") != "success" and not retry_failed:
+            return None, summary_row(job.name, record, "resumed")
+        previous = store.plan(job.name) if record.get("status") == "success" else None
+    return Task(job.name, run_job, (job, fingerprint, previous)), None
+
+
+def _finish(task: Task, result: JobResult | None, error, store: Store) -> dict:
+    if error is not None:  # the worker died or the cluster lost it: not recorded, retried
+        record = {"status": ERROR, "message": f"worker: {type(error).__name__}: {error}"}
+        return summary_row(task.key, record, "solved")
+    if result.resumed:
+        return summary_row(task.key, store.record(task.key), "resumed")
+    store.write(result)
+    return summary_row(task.key, result.record, "solved")
+
+
+def _grouped_by_model(jobs: list[Job]) -> list[Job]:
+    """Jobs of one model next to each other (in order of first appearance), so that a
+    worker's model cache serves them in turn."""
+    first: dict[tuple, int] = {}
+    for j in jobs:
+        first.setdefault(j.problem.model_key(), len(first))
+    return sorted(jobs, key=lambda j: first[j.problem.model_key()])
+
+
+def _bar(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total, initial=initial, unit="job", desc="batch", disable=not enabled,
+        file=sys.stderr, dynamic_ncols=True,
+    )  # fmt: skip
+
+
+def _advance(bar, rows: dict[str, dict]) -> None:
+    failed = sum(r["status"] != "success" for r in rows.values())
+    bar.set_postfix_str(f"done {len(rows) - failed}, failed {failed}", refresh=False)
+    bar.update(1)

@@ -1,0 +1,159 @@
+"""One planning problem, solved and certified: the work of ``spctom solve`` and of every batch
+job (one code path for both, so a batch result is the result of the same command).
+
+A :class:`Problem` names its inputs the way the command line and the job files do (a robot, a
+URDF tip link, a path file or joint waypoints, a limits file and set, a jerk scale);
+:func:`solve_problem` runs the dispatch :func:`spctom_casadi.solvers.solve`, whose every
+solver certifies its result by the dense check before returning it, and turns a
+:class:`~spctom_casadi.errors.PlanningError` into an :class:`Outcome` with its status.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+from spctom_casadi import solvers
+from spctom_casadi.errors import ModelFileError, PlanningError
+from spctom_casadi.model import files
+from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import Limits
+from spctom_casadi.trajectory import Trajectory
+
+DEFAULT_ROBOT, DEFAULT_LIMITS = "elbow", "medium"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What to plan, by name: built-in names or file paths, as ``spctom solve`` takes them.
+
+    ``robot``: a built-in name, a robot .toml or a .urdf (default: the robot the path file
+    names, else the elbow); ``tip``: the URDF tip link; ``path`` (built-in name or .toml) or
+    ``waypoints`` (joint rows, a C^4 quintic spline through them,
+    :func:`~spctom_casadi.model.joint_path.waypoint_path`); ``limits_file`` (default: the
+    robot's, or a URDF's effort limits) and its set ``limits`` (default medium);
+    ``jerk_scale`` multiplies
+    the torque-rate limits (:meth:`Limits.scale_jerk`).
+    """
+
+    path: str | None = "parabolic"
+    robot: str | None = None
+    tip: str | None = None
+    waypoints: tuple[tuple[float, ...], ...] | None = None
+    branch: str | None = None
+    plan_friction: bool = False
+    limits: str | None = None
+    limits_file: str | None = None
+    jerk_scale: float = 1.0
+    name: str = ""  # the joint path's name when built from waypoints
+
+    def __post_init__(self) -> None:
+        if (self.path is None) == (self.waypoints is None):
+            raise ValueError(f"problem {self.name!r}: give a path or waypoints (exactly one)")
+        if self.tip is not None and not self.is_urdf:
+            raise ValueError(f"problem {self.name!r}: tip applies to URDF robots only")
+        if not self.jerk_scale > 0:
+            raise ValueError(f"problem {self.name!r}: jerk_scale must be > 0")
+
+    @property
+    def robot_name(self) -> str:
+        if self.robot:
+            return self.robot
+        return (files.path_robot(self.path) if self.path else None) or DEFAULT_ROBOT
+
+    @property
+    def is_urdf(self) -> bool:
+        return FsPath(self.robot or "").suffix == ".urdf"
+
+    def model_key(self) -> tuple:
+        """What the built PathDynamics depends on (jobs with one key can share it)."""
+        return (self.robot_name, self.tip, self.path, self.waypoints, self.branch,
+                self.plan_friction)  # fmt: skip
+
+    def dynamics(self) -> PathDynamics:
+        robot_name = self.robot_name
+        if self.is_urdf:
+            from spctom_casadi.model.urdf import load_urdf
+
+            robot = load_urdf(robot_name, tip_link=self.tip)
+        else:
+            robot = files.load_robot(robot_name)
+        if self.waypoints is not None:
+            path = waypoint_path(self.name or "waypoints", self.waypoints)
+        else:
+            path = files.load_path(self.path)
+        return PathDynamics(robot, path, branch=self.branch, plan_friction=self.plan_friction)
+
+    def limits_for(self, dyn: PathDynamics) -> Limits:
+        """The limit set, checked against the robot's joint count, jerk-scaled."""
+        if self.limits_file is None and self.is_urdf:
+            limits = getattr(dyn.robot, "limits", None)
+            if limits is None or self.limits is not None:
+                raise ModelFileError(
+                    f"{self.robot}: a URDF robot needs limits_file (its efforts give torque "
+                    "limits only, with no limit set)"
+                )
+        else:
+            limits = files.load_limits(
+                self.limits_file or self.robot_name, self.limits or DEFAULT_LIMITS
+            )
+        limits.check_robot(dyn.n)
+        return limits.scale_jerk(self.jerk_scale) if self.jerk_scale != 1.0 else limits
+
+    def sources(self) -> dict[str, str]:
+        """The text of every file the problem reads (what a changed input changes)."""
+        out = {"robot": _text("robots", self.robot_name)}
+        if self.path is not None:
+            out["path"] = _text("paths", self.path)
+        if self.limits_file is not None or not self.is_urdf:
+            out["limits"] = _text("limits", self.limits_file or self.robot_name)
+        return out
+
+
+def _text(kind: str, name_or_path: str) -> str:
+    if FsPath(name_or_path).suffix == ".urdf":
+        return FsPath(name_or_path).read_text()
+    return files._locate(kind, name_or_path).read_text()  # the loaders' own lookup
+
+
+@dataclass
+class Outcome:
+    """A certified trajectory, or the status and message of a solve that gave none."""
+
+    status: str
+    message: str
+    seconds: float
+    trajectory: Trajectory | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.trajectory is not None
+
+
+def solve_problem(
+    dyn: PathDynamics, limits: Limits, method: str, options: dict | None = None
+) -> Outcome:
+    """The one solve of ``spctom solve`` and of a batch job: the dispatch
+    :func:`spctom_casadi.solvers.solve` (certified result or PlanningError), timed."""
+    t0 = time.perf_counter()
+    try:
+        traj = solvers.solve(method, dyn, limits, **(options or {}))
+    except PlanningError as err:
+        return Outcome(str(err.status), err.message, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    traj.info.setdefault("wall_seconds", seconds)
+    return Outcome(str(traj.status), "", seconds, traj)
+
+
+def failure_report(dyn: PathDynamics, limits: Limits, method: str, outcome: Outcome) -> dict:
+    """The JSON report of a solve that gave no plan (``spctom solve --json``)."""
+    return {
+        "robot": dyn.robot.name,
+        "path": dyn.path.name,
+        "limits": limits.name,
+        "method": method,
+        "status": outcome.status,
+        "message": outcome.message,
+    }
