@@ -8,17 +8,22 @@ after have finished, and stopping promptly: on Ctrl-C (or any error in the calle
 workers are terminated and the cluster's futures cancelled, so no task is left running.
 
 Local workers ignore SIGINT: a Ctrl-C at the terminal reaches the whole process group, and
-it is the batch, not each worker, that decides what an interrupt does.
+it is the batch, not each worker, that decides what an interrupt does. They end by
+themselves if the batch process is killed.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import threading
+import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from concurrent import futures
 from dataclasses import dataclass
+
+PARENT_POLL_SECONDS = 0.5
 
 
 @dataclass(frozen=True)
@@ -49,8 +54,18 @@ class _Now:
             self.error = err
 
 
-def _ignore_sigint() -> None:
+def _worker_start() -> None:
+    """A local worker ignores SIGINT and ends when the batch process dies (SIGKILL, crash):
+    a pool worker would otherwise go on with the queued tasks, for nobody."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_SECONDS)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="spctom-parent-watch", daemon=True).start()
 
 
 class Engine:
@@ -74,7 +89,7 @@ class Engine:
         if self.kind == "dask":
             self._client, self._own_client = _dask_client(self.scheduler)
         elif self.kind == "pool":
-            self._pool = futures.ProcessPoolExecutor(self.workers, initializer=_ignore_sigint)
+            self._pool = futures.ProcessPoolExecutor(self.workers, initializer=_worker_start)
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

@@ -30,10 +30,10 @@ class Batch:
         return [r for r in self.rows if r["status"] != "success"]
 
     def counts(self) -> str:
-        runs = [r["run"] for r in self.rows]
+        resumed = sum(r["run"] == "resumed" for r in self.rows)
         return (
-            f"{len(self.rows)} jobs: {len(self.rows) - len(self.failed)} planned "
-            f"({runs.count('resumed')} resumed), {len(self.failed)} without a plan"
+            f"{len(self.rows)} jobs: {len(self.rows) - len(self.failed)} planned, "
+            f"{len(self.failed)} without a plan ({resumed} results from an earlier run)"
         )
 
 

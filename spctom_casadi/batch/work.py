@@ -27,6 +27,7 @@ from spctom_casadi.batch.jobs import Job
 from spctom_casadi.batch.problem import failure_report, solve_problem
 from spctom_casadi.errors import PlanningError
 from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.solvers import planned_limits
 from spctom_casadi.trajectory import Trajectory
 
 BAD_INPUT, ERROR = "bad_input", "error"
@@ -68,7 +69,7 @@ def _run(job: Job, fingerprint: str, previous: bytes | None) -> JobResult:
     except ValueError as err:  # ModelFileError, PathError and bad fields are ValueErrors
         record = _failure_record(job, fingerprint, BAD_INPUT, str(err))
         return JobResult(job.name, BAD_INPUT, str(err), record | _seconds(t0))
-    if previous is not None and _recertified(previous, dyn, limits):
+    if previous is not None and _recertified(previous, dyn, planned_limits(job.method, limits)):
         return JobResult(job.name, "success", resumed=True)
     outcome = solve_problem(dyn, limits, job.method, job.options)
     meta = {"job": job.name, "fingerprint": fingerprint, "wall_seconds": outcome.seconds}

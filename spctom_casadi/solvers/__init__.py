@@ -6,6 +6,12 @@ from __future__ import annotations
 METHODS = ("ipopt", "pctom", "ftm", "quintic")
 
 
+def planned_limits(method: str, limits):
+    """The limits ``method`` plans within and certifies against: the PCTOM takes no torque
+    or joint rates (its sdd jumps), every other method all of ``limits``."""
+    return limits.without_rates() if method == "pctom" else limits
+
+
 def solve(method: str, dynamics, limits, **options):
     """A certified Trajectory by ``method`` (or PlanningError); ``options`` go to the solver.
 
@@ -19,7 +25,7 @@ def solve(method: str, dynamics, limits, **options):
     if method == "pctom":
         from spctom_casadi.solvers.pctom import solve_pctom
 
-        return solve_pctom(dynamics, limits.without_rates(), **options)
+        return solve_pctom(dynamics, planned_limits(method, limits), **options)
     if method == "ipopt":
         from spctom_casadi.solvers.transcription import solve_ipopt
 
