@@ -1,11 +1,12 @@
-"""``spctom study NAME|all``: run studies (in parallel processes) and write ``report.md``."""
+"""``spctom study NAME|all``: run studies on the batch engine and write ``report.md``."""
 
 from __future__ import annotations
 
 import importlib
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+from spctom_casadi.batch.engine import Engine, Task
 
 STUDIES = (
     "limit_curves",
@@ -15,12 +16,11 @@ STUDIES = (
     "ftm_grid_sensitivity",
     "tracking",
 )
-# Two lanes, one process each, for the 2 cores: the FTM study first and the thesis tables
-# after it (they share its FTM solves through the disk cache); the rest in the other lane.
-LANES = (
-    ("ftm_grid_sensitivity", "thesis_tables"),
-    ("jerk_convergence", "mesh_convergence", "tracking", "limit_curves"),
-)
+# The thesis tables read the FTM study's multi-starts from the disk cache of
+# studies/common.py: they start once it is done rather than solve them a second time.
+AFTER = {"thesis_tables": ("ftm_grid_sensitivity",)}
+# Longest first, so that the shorter studies fill the other workers meanwhile.
+LONGEST_FIRST = ("ftm_grid_sensitivity", "jerk_convergence", "mesh_convergence")
 
 
 def _run_one(name: str, out: str) -> tuple[str, str, float]:
@@ -36,28 +36,30 @@ def _run_one(name: str, out: str) -> tuple[str, str, float]:
     return name, f"## {module.TITLE}\n\n{body}\n", seconds
 
 
-def _run_lane(names: tuple[str, ...], out: str) -> list[tuple[str, str, float]]:
-    return [_run_one(n, out) for n in names]
+def _run_on_engine(names, out: str, workers: int | None, scheduler):
+    """(name, result) of every study as it finishes; a study's error is raised."""
+    order = [n for n in LONGEST_FIRST if n in names] + [n for n in names if n not in LONGEST_FIRST]
+    tasks = [Task(n, _run_one, (n, out), AFTER.get(n, ())) for n in order]
+    with Engine(min(workers or 2, len(names)), scheduler) as engine:
+        for task, result, error in engine.run(tasks):
+            if error is not None:
+                raise RuntimeError(f"study {task.key} failed: {error}") from error
+            yield task.key, result
 
 
-def run_studies(name: str, out: Path, progress=print, workers: int = 2) -> int:
-    """Run one study or all of them; the report embeds every figure and table."""
+def run_studies(
+    name: str, out: Path, progress=print, workers: int | None = 2, scheduler=None
+) -> int:
+    """Run one study or all of them on the batch engine (``workers`` local processes, or
+    the Dask ``scheduler``); the report embeds every figure and table."""
     names = STUDIES if name == "all" else (name,)
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
         raise ValueError(f"unknown study {unknown[0]!r}; choose one of {STUDIES} or 'all'")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    if len(names) == 1 or workers == 1:
-        results = [_run_one(n, str(out)) for n in names]
-    else:
-        with ProcessPoolExecutor(max_workers=len(LANES)) as pool:
-            done = dict(
-                r
-                for lane in pool.map(_run_lane, LANES, [str(out)] * len(LANES))
-                for r in ((x[0], x) for x in lane)
-            )
-        results = [done[n] for n in STUDIES]
+    results = dict(_run_on_engine(names, str(out), workers, scheduler))
+    results = [results[n] for n in names]
     total = time.perf_counter() - t0
     sections = "".join(text for _, text, _ in results)
     timing = "".join(f"| {n} | {s:.0f} |\n" for n, _, s in results)

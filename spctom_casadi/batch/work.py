@@ -54,24 +54,29 @@ class JobResult:
 def run_job(job: Job, fingerprint: str, previous: bytes | None = None) -> JobResult:
     """Solve ``job`` (or re-certify ``previous``, the plan of an earlier run with the same
     fingerprint); never raises."""
+    t0 = time.perf_counter()
     try:
         return _run(job, fingerprint, previous)
+    except _BadInput as bad:  # ModelFileError, PathError, fields or options: CLI exit 2
+        return _failure(job, fingerprint, BAD_INPUT, str(bad.__cause__), t0)
     except Exception as err:  # a bug or an unforeseen input: a result, not a batch crash
         detail = traceback.format_exception_only(type(err), err)[-1].strip()
-        return JobResult(job.name, ERROR, detail, _failure_record(job, fingerprint, ERROR, detail))
+        return _failure(job, fingerprint, ERROR, detail, t0)
+
+
+class _BadInput(Exception):
+    """Input that ``spctom solve`` rejects with exit status 2 (the cause is the error)."""
 
 
 def _run(job: Job, fingerprint: str, previous: bytes | None) -> JobResult:
-    t0 = time.perf_counter()
-    try:
+    try:  # ModelFileError and PathError are ValueErrors; bad options are TypeErrors
         dyn = model(job)
         limits = job.problem.limits_for(dyn)
-    except ValueError as err:  # ModelFileError, PathError and bad fields are ValueErrors
-        record = _failure_record(job, fingerprint, BAD_INPUT, str(err))
-        return JobResult(job.name, BAD_INPUT, str(err), record | _seconds(t0))
-    if previous is not None and _recertified(previous, dyn, planned_limits(job.method, limits)):
-        return JobResult(job.name, "success", resumed=True)
-    outcome = solve_problem(dyn, limits, job.method, job.options)
+        if previous is not None and _recertified(previous, dyn, planned_limits(job.method, limits)):
+            return JobResult(job.name, "success", resumed=True)
+        outcome = solve_problem(dyn, limits, job.method, job.options)
+    except (TypeError, ValueError) as err:
+        raise _BadInput from err
     meta = {"job": job.name, "fingerprint": fingerprint, "wall_seconds": outcome.seconds}
     if not outcome.ok:
         record = failure_report(dyn, limits, job.method, outcome) | meta
@@ -107,15 +112,13 @@ def _recertified(plan: bytes, dyn: PathDynamics, limits) -> bool:
     return True
 
 
-def _failure_record(job: Job, fingerprint: str, status: str, message: str) -> dict:
-    return {
+def _failure(job: Job, fingerprint: str, status: str, message: str, t0: float) -> JobResult:
+    record = {
         "job": job.name,
         "fingerprint": fingerprint,
         "method": job.method,
         "status": status,
         "message": message,
+        "wall_seconds": time.perf_counter() - t0,
     }
-
-
-def _seconds(t0: float) -> dict:
-    return {"wall_seconds": time.perf_counter() - t0}
+    return JobResult(job.name, status, message, record)

@@ -1,0 +1,355 @@
+"""Batch planning (issue 15): a batch gives what one `spctom solve` each gives; it resumes
+after Ctrl-C or SIGKILL without doing a job twice or leaving a half-written file; a Dask
+LocalCluster gives the same results; the job files and the engine's ordering.
+
+The batch of the module fixture: the thesis cases with the PCTOM and Ipopt, a jerk scale,
+the quintic, random joint waypoints on the elbow and on the UR5 URDF, one infeasible
+problem (torques at a fifth of the elbow's: gravity alone needs more) and one bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spctom_casadi import batch, cli, load_limits, load_path, load_robot, solvers
+from spctom_casadi.batch.engine import Engine, Task
+from spctom_casadi.batch.jobs import read_jobs
+from spctom_casadi.batch.store import write_atomic
+from spctom_casadi.errors import ModelFileError
+from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.model.urdf import load_urdf
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.trajectory import Trajectory
+
+UR5 = Path(__file__).parent / "data" / "ur5.urdf"
+ELBOW_WAYPOINTS = [[0.14, 0.93, -1.27], [-0.52, 0.96, -1.22], [-0.21, 0.83, -1.25],
+                   [0.12, 0.61, -1.18]]  # fmt: skip
+UR5_WAYPOINTS = [  # nominal pose + 0.6 N(0, 1), seed 0 (benchmarks/robustness.py's recipe)
+    [0.08, -1.68, 1.58, -1.14, -1.82, 0.22],
+    [0.78, -1.03, 0.78, -1.96, -1.87, 0.02],
+    [-1.4, -1.73, 0.45, -1.64, -1.83, -0.19],
+    [0.25, -0.97, 1.12, -0.38, -1.9, 0.21],
+]
+WEAK_LIMITS = """robot = "elbow"
+torque = [28, 28, 10]   # a fifth of the elbow's: below what gravity needs on the parabola
+[jerk]
+medium = [500, 500, 100]
+"""
+# (job name, TOML fields, the equivalent `spctom solve` arguments or None)
+JOBS = [
+    ("parabolic-ipopt", 'path = "parabolic"\noptions = { intervals = 60 }',
+     ["--path", "parabolic", "--intervals", "60"]),
+    ("parabolic-pctom", 'path = "parabolic"\nmethod = "pctom"',
+     ["--path", "parabolic", "--method", "pctom"]),
+    ("circular-high-pctom", 'path = "circular"\nlimits = "high"\nmethod = "pctom"\n'
+     "options = { n_grid = 500 }",
+     ["--path", "circular", "--limits", "high", "--method", "pctom", "--grid", "500"]),
+    ("line-low-ipopt", 'path = "line"\nlimits = "low"\noptions = { intervals = 60 }',
+     ["--path", "line", "--limits", "low", "--intervals", "60"]),
+    ("line-quintic", 'path = "line"\nmethod = "quintic"',
+     ["--path", "line", "--method", "quintic"]),
+    ("parabolic-weak", 'path = "parabolic"\nlimits_file = "weak.toml"\nmethod = "pctom"',
+     ["--path", "parabolic", "--limits-file", "{dir}/weak.toml", "--method", "pctom"]),
+    ("parabolic-no-set", 'path = "parabolic"\nlimits = "nope"',
+     ["--path", "parabolic", "--limits", "nope"]),
+    ("parabolic-high-x10", 'path = "parabolic"\nlimits = "high"\njerk_scale = 10.0\n'
+     "options = { intervals = 60 }", None),
+    ("elbow-waypoints", f'robot = "elbow"\nwaypoints = {ELBOW_WAYPOINTS}\nmethod = "pctom"\n'
+     "options = { n_grid = 400 }", None),
+    ("ur5-waypoints", f'robot = "{UR5}"\nwaypoints = {UR5_WAYPOINTS}\nmethod = "pctom"\n'
+     "options = { n_grid = 400 }", None),
+]  # fmt: skip
+
+
+def write_jobs(folder: Path, jobs=JOBS) -> Path:
+    (folder / "weak.toml").write_text(WEAK_LIMITS)
+    text = "".join(f'[[job]]\nname = "{name}"\n{fields}\n\n' for name, fields, _ in jobs)
+    (folder / "jobs.toml").write_text(text)
+    return folder / "jobs.toml"
+
+
+def rows_by_job(result) -> dict[str, dict]:
+    return {r["job"]: r for r in result.rows}
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("batch")
+    jobs = write_jobs(folder)
+    result = batch.run(jobs, folder / "out", workers=2, progress=False)
+    return folder, result
+
+
+def test_batch_gives_what_spctom_solve_gives(first_run, tmp_path):
+    folder, result = first_run
+    rows = rows_by_job(result)
+    assert rows["parabolic-weak"]["status"] == "infeasible"
+    assert rows["parabolic-no-set"]["status"] == "bad_input"
+    assert "nope" in rows["parabolic-no-set"]["message"]
+    for name, _, argv in JOBS:
+        if argv is None:
+            continue
+        report = tmp_path / f"{name}.json"
+        argv = [a.replace("{dir}", str(folder)) for a in argv]
+        code = cli.main(["solve", *argv, "--json", str(report)])
+        expected = {0: "success", 3: None, 2: "bad_input"}[code]
+        if code == 2:
+            assert rows[name]["status"] == expected, name
+            continue
+        one = json.loads(report.read_text())
+        assert rows[name]["status"] == one["status"], name
+        if one["status"] == "success":
+            # the same code on the same machine: equal to Ipopt's tol 1e-9 and far below
+            # any difference between solvers or grids (those are 1e-3 and more)
+            assert rows[name]["motion_time"] == pytest.approx(one["motion_time"], rel=1e-9)
+
+
+def test_jobs_beyond_the_cli_match_a_direct_solve(first_run):
+    """The jerk scale and the waypoint jobs against their problems built here by hand."""
+    _, result = first_run
+    rows = rows_by_job(result)
+    elbow = load_robot("elbow")
+    direct = {
+        "parabolic-high-x10": (
+            PathDynamics(elbow, load_path("parabolic")),
+            load_limits("elbow", "high").scale_jerk(10.0),
+            "ipopt",
+            {"intervals": 60},
+        ),
+        "elbow-waypoints": (
+            PathDynamics(elbow, waypoint_path("w", ELBOW_WAYPOINTS)),
+            load_limits("elbow", "medium"),
+            "pctom",
+            {"n_grid": 400},
+        ),
+    }
+    ur5 = load_urdf(UR5)
+    direct["ur5-waypoints"] = (
+        PathDynamics(ur5, waypoint_path("u", UR5_WAYPOINTS)), ur5.limits, "pctom", {"n_grid": 400}
+    )  # fmt: skip
+    for name, (dyn, limits, method, options) in direct.items():
+        traj = solvers.solve(method, dyn, limits, **options)
+        assert rows[name]["status"] == "success"
+        assert rows[name]["motion_time"] == pytest.approx(traj.motion_time, rel=1e-9), name
+
+
+def test_plan_files_reload_and_certify_densely(first_run):
+    """Each stored plan, re-attached to its problem, passes a check 4x denser than the
+    solvers' own (32 points per interval; benchmarks/robustness.py's re-check), within the
+    stated 0.1 %; its record agrees with it."""
+    folder, result = first_run
+    plans = folder / "out" / "plans"
+    for job in read_jobs(folder / "jobs.toml"):
+        record = json.loads((plans / f"{job.name}.json").read_text())
+        if record["status"] != "success":
+            assert not (plans / f"{job.name}.npz").exists()
+            continue
+        dyn = job.problem.dynamics()
+        limits = solvers.planned_limits(job.method, job.problem.limits_for(dyn))
+        traj = Trajectory.load(plans / f"{job.name}.npz", dyn, limits)
+        assert traj.check(per_interval=32).worst <= 1.001, job.name
+        assert traj.motion_time == record["motion_time"]
+    summary = (folder / "out" / "summary.csv").read_text().splitlines()
+    assert len(summary) == 1 + len(JOBS)
+
+
+def test_a_rerun_resumes_every_job_and_rewrites_nothing(first_run):
+    folder, _ = first_run
+    plans = folder / "out" / "plans"
+    before = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in plans.iterdir()}
+    again = batch.run(folder / "jobs.toml", folder / "out", workers=1, progress=False)
+    assert {r["run"] for r in again.rows} == {"resumed"}
+    assert {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in plans.iterdir()} == before
+
+
+def _pctom_jobs(folder: Path, count: int) -> Path:
+    jobs = [
+        (f"p{k:02d}", f'path = "parabolic"\nmethod = "pctom"\noptions = {{ n_grid = {300 + k} }}',
+         None)
+        for k in range(count)
+    ]  # fmt: skip
+    return write_jobs(folder, jobs)
+
+
+def test_a_changed_input_file_is_solved_again(tmp_path):
+    jobs = _pctom_jobs(tmp_path, 1)
+    text = jobs.read_text() + '[[job]]\nname = "own"\npath = "parabolic"\nmethod = "pctom"\n'
+    jobs.write_text(text + 'limits_file = "own.toml"\noptions = { n_grid = 300 }\n')
+    own = tmp_path / "own.toml"
+    own.write_text(WEAK_LIMITS.replace("[28, 28, 10]", "[140, 140, 50]"))
+    batch.run(jobs, tmp_path / "out", workers=1, progress=False)
+    own.write_text(WEAK_LIMITS.replace("[28, 28, 10]", "[150, 150, 60]"))  # new contents
+    again = rows_by_job(batch.run(jobs, tmp_path / "out", workers=1, progress=False))
+    assert again["own"]["run"] == "solved" and again["p00"]["run"] == "resumed"
+
+
+def test_a_plan_that_no_longer_certifies_is_solved_again(tmp_path):
+    """Resuming re-certifies: a stored plan sped up by 10 % (a plan on the torque limits
+    then breaks them) is not taken as done, though its record is intact."""
+    jobs = _pctom_jobs(tmp_path, 2)
+    batch.run(jobs, tmp_path / "out", workers=1, progress=False)
+    npz = tmp_path / "out" / "plans" / "p00.npz"
+    data = dict(np.load(npz))
+    data["t"] = data["t"] / 1.1
+    data["sd"], data["sdd"] = data["sd"] * 1.1, data["sdd"] * 1.21
+    data["sddd"] = data["sddd"] * 1.331
+    np.savez(npz, **data)
+    again = rows_by_job(batch.run(jobs, tmp_path / "out", workers=1, progress=False))
+    assert again["p00"]["run"] == "solved" and again["p01"]["run"] == "resumed"
+
+
+def _records(plans: Path) -> dict[str, tuple[int, bytes]]:
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in plans.glob("*.json")}
+
+
+def _complete(plans: Path) -> None:
+    """Every file with a final name is whole: records parse, plans load."""
+    for p in plans.glob("*.json"):
+        record = json.loads(p.read_text())
+        if record["status"] == "success":
+            assert len(np.load(plans / record["plan"])["t"]) > 1
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["sigint", "sigkill"])
+def test_interrupt_and_resume(tmp_path, sig):
+    jobs = _pctom_jobs(tmp_path, 12)
+    out, plans = tmp_path / "out", tmp_path / "out" / "plans"
+    cmd = [sys.executable, "-m", "spctom_casadi.cli", "batch", str(jobs), "--out", str(out)]
+    proc = subprocess.Popen([*cmd, "--workers", "2", "--quiet"], stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not list(plans.glob("*.json")) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(sig)
+    code = proc.wait(timeout=60)
+    assert code == (130 if sig == signal.SIGINT else -signal.SIGKILL)
+    _complete(plans)
+    done = _records(plans)
+    assert 1 <= len(done) < 12  # stopped midway, not run to its end
+    result = batch.run(jobs, out, workers=2, progress=False)
+    runs = {r["job"]: r["run"] for r in result.rows}
+    assert {r["status"] for r in result.rows} == {"success"}  # no result lost
+    for name in done:  # no job done twice: earlier records resumed, untouched
+        assert runs[name[:-5]] == "resumed"
+        assert _records(plans)[name] == done[name]
+    assert sum(v == "solved" for v in runs.values()) == 12 - len(done)
+    assert not list(plans.glob(".*.tmp-*"))  # what a kill left is cleaned up
+    _complete(plans)
+
+
+def test_dask_local_cluster_gives_the_same_results(first_run, tmp_path):
+    """Two worker processes of a LocalCluster, on the fixture's jobs but the three slowest
+    (a cluster's start-up already costs seconds): every method, both failures."""
+    distributed = pytest.importorskip(
+        "distributed", reason="dask.distributed not installed (pip install '.[cluster]')"
+    )
+    _, result = first_run
+    local = rows_by_job(result)
+    slowest = ("parabolic-ipopt", "parabolic-high-x10", "ur5-waypoints")
+    subset = [j for j in JOBS if j[0] not in slowest]
+    jobs = write_jobs(tmp_path, subset)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        on_dask = batch.run(jobs, tmp_path / "out", scheduler=cluster.scheduler_address,
+                            progress=False)  # fmt: skip
+    assert [r["job"] for r in on_dask.rows] == [name for name, _, _ in subset]
+    for remote in on_dask.rows:
+        here = local[remote["job"]]
+        assert remote["status"] == here["status"] and remote["run"] == "solved"
+        if here["status"] == "success":
+            # the same code on the same machine, in another process: see above
+            assert remote["motion_time"] == pytest.approx(here["motion_time"], rel=1e-9)
+
+
+# --- job files -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ('[[job]]\nname = "a"\npath = "parabolic"\n\n[[job]]\nname = "b"\nspeed = 3\n',
+         "line 5: unknown key 'speed'"),
+        ('[[job]]\nname = "a"\n\n[[job]]\nname = "a"\n', "line 4: job name 'a' repeats line 1"),
+        ('[[job]]\nname = "a"\nmethod = "fast"\n', "line 1: job 'a': unknown method 'fast'"),
+        ('[[job]]\nname = "a b"\n', "line 1: job name 'a b'"),
+        ('[[job]]\nname = "a"\nwaypoints = [[0, 1, 2]]\npath = "line"\n',
+         "line 1: problem 'a': give a path or waypoints (exactly one)"),
+    ],
+)  # fmt: skip
+def test_job_file_errors_name_the_line(tmp_path, text, fragment):
+    (tmp_path / "jobs.toml").write_text(text)
+    with pytest.raises(ModelFileError, match=re.escape("jobs.toml, " + fragment)):
+        read_jobs(tmp_path / "jobs.toml")
+
+
+def test_csv_job_file_reads_like_toml(tmp_path):
+    (tmp_path / "jobs.csv").write_text(
+        "name,robot,path,waypoints,limits,jerk_scale,method,options\n"
+        'a,,line,,low,10,ipopt,"intervals=100; guess=pctom"\n'
+        "b,elbow,,0 0.6 -1.4; 0.4 0.2 -1.0,,,pctom,\n"
+        "c,,parabolic,,,,ipopt,intervals\n"
+    )
+    with pytest.raises(ModelFileError, match="jobs.csv, line 4: options: 'intervals'"):
+        read_jobs(tmp_path / "jobs.csv")
+    (tmp_path / "jobs.csv").write_text(
+        "\n".join((tmp_path / "jobs.csv").read_text().split("\n")[:3])
+    )
+    a, b = read_jobs(tmp_path / "jobs.csv")
+    assert a.options == {"intervals": 100, "guess": "pctom"} and a.problem.jerk_scale == 10.0
+    assert a.problem.limits == "low" and a.problem.path == "line"
+    assert b.problem.waypoints == ((0.0, 0.6, -1.4), (0.4, 0.2, -1.0)) and b.method == "pctom"
+
+
+# --- the engine ------------------------------------------------------------------------
+
+
+def _stamp(folder: str, key: str, seconds: float) -> str:
+    start = time.time()
+    time.sleep(seconds)
+    Path(folder, key).write_text(f"{start} {time.time()}")
+    return key
+
+
+def _fail() -> None:
+    raise RuntimeError("boom")
+
+
+def test_engine_starts_a_task_after_the_ones_it_follows(tmp_path):
+    """`after` holds a task back until its predecessors finish (the study runner's thesis
+    tables after the FTM study), while the other worker goes on; a task's exception comes
+    back as its error, not as a crash of the run."""
+    tasks = [
+        Task("first", _stamp, (str(tmp_path), "first", 0.6)),
+        Task("other", _stamp, (str(tmp_path), "other", 0.05)),
+        Task("then", _stamp, (str(tmp_path), "then", 0.0), after=("first",)),
+        Task("fails", _fail),
+    ]
+    with Engine(workers=2) as engine:
+        outcome = {t.key: (value, error) for t, value, error in engine.run(tasks)}
+    assert outcome["first"] == ("first", None) and outcome["then"] == ("then", None)
+    assert isinstance(outcome["fails"][1], RuntimeError)
+    first_end = float((tmp_path / "first").read_text().split()[1])
+    then_start = float((tmp_path / "then").read_text().split()[0])
+    assert then_start >= first_end
+
+
+def test_atomic_write_keeps_the_old_content_on_failure(tmp_path, monkeypatch):
+    target = tmp_path / "plan.json"
+    target.write_bytes(b"old")
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", broken_replace)
+    with pytest.raises(OSError):
+        write_atomic(target, b"new content")
+    assert target.read_bytes() == b"old" and list(tmp_path.iterdir()) == [target]
