@@ -147,12 +147,21 @@ class Engine:
 
 
 def _terminate(pool: futures.ProcessPoolExecutor) -> None:
-    """Stop the workers now, not after their running task (Ctrl-C must be prompt)."""
-    if hasattr(pool, "terminate_workers"):  # Python 3.14
-        pool.terminate_workers()
-        return
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
+    """Stop the workers now, not after their running task (Ctrl-C must be prompt).
+
+    A worker killed while it sends its result leaves half a message in the result pipe, on
+    which the pool's manager thread then waits for ever (and the interpreter's exit with
+    it). Once the workers are dead, closing this process's copy of the pipe's write end
+    turns that wait into an end of file, which the manager takes for a broken pool.
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
         process.terminate()
+    for process in processes:
+        process.join(timeout=10)
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    if writer is not None and not any(p.is_alive() for p in processes):
+        writer.close()
 
 
 def _dask_client(scheduler):

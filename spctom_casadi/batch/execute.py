@@ -61,7 +61,7 @@ def run(
     rows: dict[str, dict] = {}
     tasks = []
     for job in _grouped_by_model(jobs):
-        task, row = _plan(job, store, retry_failed, force)
+        task, row = _plan(job, store, retry_failed, force, remote=scheduler is not None)
         if task is None:
             rows[job.name] = row
         else:
@@ -79,8 +79,9 @@ def run(
     return Batch(ordered, files)
 
 
-def _plan(job: Job, store: Store, retry_failed: bool, force: bool):
-    """(task to run, None), or (None, summary row) for a job that needs no work."""
+def _plan(job: Job, store: Store, retry_failed: bool, force: bool, remote: bool):
+    """(task to run, None), or (None, summary row) for a job that needs no work. A plan to
+    re-certify goes to a local worker as its file name (a remote one gets the bytes)."""
     try:
         fingerprint = job.fingerprint()
     except (ValueError, OSError) as err:  # a model file is missing: reported, retried next run
@@ -90,7 +91,8 @@ def _plan(job: Job, store: Store, retry_failed: bool, force: bool):
     if record is not None and record.get("fingerprint") == fingerprint:
         if record.get("status") != "success" and not retry_failed:
             return None, summary_row(job.name, record, "resumed")
-        previous = store.plan(job.name) if record.get("status") == "success" else None
+        if record.get("status") == "success":
+            previous = store.plan(job.name) if remote else store.plan_file(job.name)
     return Task(job.name, run_job, (job, fingerprint, previous)), None
 
 

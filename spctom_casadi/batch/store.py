@@ -63,6 +63,10 @@ class Store:
         except (OSError, ValueError):
             return None
 
+    def plan_file(self, name: str) -> str | None:
+        npz = self.plans / f"{name}.npz"
+        return str(npz) if npz.is_file() else None
+
     def plan(self, name: str) -> bytes | None:
         try:
             return (self.plans / f"{name}.npz").read_bytes()

@@ -51,9 +51,9 @@ class JobResult:
         return self.status == "success"
 
 
-def run_job(job: Job, fingerprint: str, previous: bytes | None = None) -> JobResult:
+def run_job(job: Job, fingerprint: str, previous: bytes | str | None = None) -> JobResult:
     """Solve ``job`` (or re-certify ``previous``, the plan of an earlier run with the same
-    fingerprint); never raises."""
+    fingerprint: NPZ bytes or file name); never raises."""
     t0 = time.perf_counter()
     try:
         return _run(job, fingerprint, previous)
@@ -68,7 +68,7 @@ class _BadInput(Exception):
     """Input that ``spctom solve`` rejects with exit status 2 (the cause is the error)."""
 
 
-def _run(job: Job, fingerprint: str, previous: bytes | None) -> JobResult:
+def _run(job: Job, fingerprint: str, previous: bytes | str | None) -> JobResult:
     try:  # ModelFileError and PathError are ValueErrors; bad options are TypeErrors
         dyn = model(job)
         limits = job.problem.limits_for(dyn)
@@ -102,10 +102,11 @@ def model(job: Job) -> PathDynamics:
     return cache[key]
 
 
-def _recertified(plan: bytes, dyn: PathDynamics, limits) -> bool:
+def _recertified(plan: bytes | str, dyn: PathDynamics, limits) -> bool:
     """The earlier plan passes the dense check against today's model and limits."""
     try:
-        Trajectory.load(io.BytesIO(plan), dyn, limits).certified()
+        source = io.BytesIO(plan) if isinstance(plan, bytes) else plan
+        Trajectory.load(source, dyn, limits).certified()
     except (PlanningError, ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile):
         # violated, or a damaged file: solve again
         return False
