@@ -25,16 +25,12 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from spctom_casadi import solvers
-from spctom_casadi.batch.problem import failure_report, solve_problem
+from spctom_casadi.batch.problem import Problem, failure_report, solve_problem
 from spctom_casadi.errors import PathError, PlanningError
 from spctom_casadi.model.files import (
     ModelFileError,
     builtin_names,
     limit_set_names,
-    load_limits,
-    load_path,
-    load_robot,
-    path_robot,
 )
 from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
 from spctom_casadi.solvers import METHODS
@@ -70,16 +66,17 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
 
 
 def _problem(args) -> tuple[PathDynamics, object]:
-    robot_name = args.robot or path_robot(args.path) or "elbow"
-    robot = load_robot(robot_name)
-    dyn = PathDynamics(
-        robot, load_path(args.path), branch=args.branch, plan_friction=args.plan_friction
+    """The problem the flags name, built as a batch job's is (:class:`Problem`)."""
+    problem = Problem(
+        path=args.path,
+        robot=args.robot,
+        branch=args.branch,
+        plan_friction=args.plan_friction,
+        limits=getattr(args, "limits", None),
+        limits_file=getattr(args, "limits_file", None),
     )
-    limits = None
-    if hasattr(args, "limits"):
-        limits = load_limits(args.limits_file or robot_name, args.limits)
-        limits.check_robot(robot.n)
-    return dyn, limits
+    dyn = problem.dynamics()
+    return dyn, problem.limits_for(dyn) if hasattr(args, "limits") else None
 
 
 def cmd_models(args) -> int:

@@ -353,3 +353,22 @@ def test_atomic_write_keeps_the_old_content_on_failure(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         write_atomic(target, b"new content")
     assert target.read_bytes() == b"old" and list(tmp_path.iterdir()) == [target]
+
+
+def _fake_study(name: str, out: str) -> tuple[str, str, float]:
+    """A study's place in the runner: stamps its start and end, returns its section."""
+    _stamp(out, name, 0.8 if name == "ftm_grid_sensitivity" else 0.05)
+    return name, f"## {name}\n\nbody of {name}\n", 0.0
+
+
+def test_study_runner_runs_every_study_once_on_the_engine(tmp_path, monkeypatch):
+    """`spctom study all` on two local workers: each study once, the thesis tables only
+    after the FTM study whose cached solves they read, every section in the report."""
+    from spctom_casadi.studies import runner
+
+    monkeypatch.setattr(runner, "_run_one", _fake_study)  # forked workers inherit it
+    assert runner.run_studies("all", tmp_path, progress=lambda m: None, workers=2) == 0
+    stamps = {n: [float(v) for v in (tmp_path / n).read_text().split()] for n in runner.STUDIES}
+    assert stamps["thesis_tables"][0] >= stamps["ftm_grid_sensitivity"][1]
+    report = (tmp_path / "report.md").read_text()
+    assert all(report.count(f"body of {n}\n") == 1 for n in runner.STUDIES)
