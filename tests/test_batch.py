@@ -171,10 +171,12 @@ def test_a_rerun_resumes_every_job_and_rewrites_nothing(first_run):
     assert {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in plans.iterdir()} == before
 
 
-def _pctom_jobs(folder: Path, count: int) -> Path:
+def _pctom_jobs(folder: Path, count: int, method: str = "pctom") -> Path:
+    """``count`` cheap jobs, each a different problem (grid sizes differ)."""
+    key, first = {"pctom": ("n_grid", 300), "ipopt": ("intervals", 30)}[method]
     jobs = [
-        (f"p{k:02d}", f'path = "parabolic"\nmethod = "pctom"\noptions = {{ n_grid = {300 + k} }}',
-         None)
+        (f"p{k:02d}", f'path = "parabolic"\nmethod = "{method}"\n'
+         f"options = {{ {key} = {first + k} }}", None)
         for k in range(count)
     ]  # fmt: skip
     return write_jobs(folder, jobs)
@@ -219,12 +221,19 @@ def _complete(plans: Path) -> None:
             assert len(np.load(plans / record["plan"])["t"]) > 1
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["sigint", "sigkill"])
-def test_interrupt_and_resume(tmp_path, sig):
-    jobs = _pctom_jobs(tmp_path, 12)
+@pytest.mark.parametrize(
+    "sig, workers, method",
+    [(signal.SIGINT, 2, "pctom"), (signal.SIGKILL, 2, "pctom"), (signal.SIGINT, 1, "ipopt")],
+    ids=["sigint-pool", "sigkill-pool", "sigint-in-ipopt-serial"],
+)
+def test_interrupt_and_resume(tmp_path, sig, workers, method):
+    """Killed after its first result, the batch leaves whole files only; the re-run solves
+    exactly the jobs without a record. Serially, the Ctrl-C lands inside Ipopt, which
+    catches it and stops with User_Requested_Stop: that is no result to keep either."""
+    jobs = _pctom_jobs(tmp_path, 12, method)
     out, plans = tmp_path / "out", tmp_path / "out" / "plans"
     cmd = [sys.executable, "-m", "spctom_casadi.cli", "batch", str(jobs), "--out", str(out)]
-    proc = subprocess.Popen([*cmd, "--workers", "2", "--quiet"], stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen([*cmd, "--workers", str(workers), "--quiet"], stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while not list(plans.glob("*.json")) and time.monotonic() < deadline:
         time.sleep(0.02)

@@ -16,6 +16,7 @@ from spctom_casadi.batch.engine import Engine, Task
 from spctom_casadi.batch.jobs import Job, read_jobs
 from spctom_casadi.batch.store import Store, summary_row
 from spctom_casadi.batch.work import BAD_INPUT, ERROR, JobResult, run_job
+from spctom_casadi.errors import Status
 
 
 @dataclass
@@ -102,6 +103,8 @@ def _finish(task: Task, result: JobResult | None, error, store: Store) -> dict:
         return summary_row(task.key, record, "solved")
     if result.resumed:
         return summary_row(task.key, store.record(task.key), "resumed")
+    if result.status == Status.INTERRUPTED:  # Ipopt took this process's Ctrl-C: stop here
+        raise KeyboardInterrupt
     store.write(result)
     return summary_row(task.key, result.record, "solved")
 
