@@ -95,13 +95,15 @@ def weak_jobs(folder: Path) -> list:
     return jobs
 
 
-def write_jobs(folder: Path, quick: bool) -> tuple[Path, list]:
-    jobs = thesis_jobs() + scaled_jobs() + waypoint_jobs(1 if quick else 4) + weak_jobs(folder)
-    if quick:
-        jobs = jobs[::3]
-    path = folder / "jobs.toml"
+def write_jobs(folder: Path, jobs: list, name: str = "jobs.toml") -> Path:
+    path = folder / name
     path.write_text("".join(f"[[job]]\n{fields}\n\n" for _, fields, _ in jobs))
-    return path, jobs
+    return path
+
+
+def all_jobs(folder: Path, quick: bool) -> list:
+    jobs = thesis_jobs() + scaled_jobs() + waypoint_jobs(1 if quick else 4) + weak_jobs(folder)
+    return jobs[::3] if quick else jobs
 
 
 def timed(label: str, n: int, run) -> tuple[str, int, float, object]:
@@ -148,6 +150,27 @@ def mismatches(reference: dict, other: dict) -> int:
     return bad
 
 
+def table(title: str, runs: list, checks: list[int]) -> None:
+    print(f"\n{title}\n")
+    print("| run | jobs | seconds | jobs / s | results differing from the 1-worker batch |")
+    print("|---|---|---|---|---|")
+    for (label, count, seconds, _), bad in zip(runs, checks, strict=True):
+        print(f"| {label} | {count} | {seconds:.1f} | {count / seconds:.2f} | {bad} |")
+
+
+def batch_runs(jobs_file: Path, n: int, out: Path, dask: bool) -> list:
+    runs = [
+        timed("spctom batch, 1 worker", n, lambda: batch.run(
+            jobs_file, out / "w1", workers=1, progress=False)),
+        timed("spctom batch, 2 workers", n, lambda: batch.run(
+            jobs_file, out / "w2", workers=2, progress=False)),
+    ]  # fmt: skip
+    if dask:
+        runs.append(timed("Dask LocalCluster, 2 workers", n,
+                          lambda: on_dask(jobs_file, out / "dask")))  # fmt: skip
+    return runs
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="a third of the jobs, one seed")
@@ -156,31 +179,24 @@ def main() -> None:
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="bench_batch_"))
     try:
-        jobs_file, jobs = write_jobs(folder, args.quick)
-        n = len(jobs)
-        runs = [
-            timed("spctom batch, 1 worker", n, lambda: batch.run(
-                jobs_file, folder / "w1", workers=1, progress=False)),
-            timed("spctom batch, 2 workers", n, lambda: batch.run(
-                jobs_file, folder / "w2", workers=2, progress=False)),
-        ]  # fmt: skip
-        if not args.skip_dask:
-            runs.append(timed("Dask LocalCluster, 2 workers", n,
-                              lambda: on_dask(jobs_file, folder / "dask")))  # fmt: skip
+        jobs = all_jobs(folder, args.quick)
+        runs = batch_runs(write_jobs(folder, jobs), len(jobs), folder / "all", not args.skip_dask)
         reference = _results(runs[0][3])
-        checks = [mismatches(reference, _results(r[3])) for r in runs]
-        if not args.skip_cli:
-            stated = [j for j in jobs if j[2] is not None]
-            label = "serial loop of spctom solve"
-            runs.append(timed(label, len(stated), lambda: cli_loop(stated, folder / "cli")))
-            checks.append(mismatches(reference, runs[-1][3]))
         statuses = sorted({s for s, _ in reference.values()})
         counts = ", ".join(f"{sum(v[0] == s for v in reference.values())} {s}" for s in statuses)
-        print(f"\n{n} problems ({counts})\n")
-        print("| run | jobs | seconds | jobs / s | results differing from the 1-worker run |")
-        print("|---|---|---|---|---|")
-        for (label, count, seconds, _), bad in zip(runs, checks, strict=True):
-            print(f"| {label} | {count} | {seconds:.1f} | {count / seconds:.2f} | {bad} |")
+        table(f"All {len(jobs)} problems ({counts})", runs,
+              [mismatches(reference, _results(r[3])) for r in runs])  # fmt: skip
+        if args.skip_cli:
+            return
+        # the loop it replaces, on the jobs `spctom solve` can state, against the batch on them
+        stated = [j for j in jobs if j[2] is not None]
+        runs = batch_runs(write_jobs(folder, stated, "stated.toml"), len(stated),
+                          folder / "stated", dask=False)  # fmt: skip
+        label = "serial loop of spctom solve"
+        runs.append(timed(label, len(stated), lambda: cli_loop(stated, folder / "cli")))
+        table(f"The {len(stated)} problems `spctom solve` can state", runs,
+              [mismatches(reference, _results(r[3]) if i < 2 else r[3])
+               for i, r in enumerate(runs)])  # fmt: skip
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

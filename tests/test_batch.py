@@ -254,6 +254,25 @@ def test_interrupt_and_resume(tmp_path, sig, workers, method):
     _complete(plans)
 
 
+def test_a_solve_that_ipopt_interrupted_stops_the_batch_unrecorded(tmp_path, monkeypatch):
+    """In this process, Ipopt catches Ctrl-C and stops with User_Requested_Stop (status
+    interrupted): the batch must stop there, keeping no record of that job."""
+    from spctom_casadi.batch import problem, work
+
+    def interrupted_second(dyn, limits, method, options=None):
+        if options["n_grid"] == 301:
+            return problem.Outcome("interrupted", "User_Requested_Stop", 0.1)
+        return problem.solve_problem(dyn, limits, method, options)
+
+    monkeypatch.setattr(work, "solve_problem", interrupted_second)
+    jobs = _pctom_jobs(tmp_path, 3)
+    with pytest.raises(KeyboardInterrupt):
+        batch.run(jobs, tmp_path / "out", workers=1, progress=False)
+    assert sorted(p.name for p in (tmp_path / "out" / "plans").iterdir()) == [
+        "p00.json", "p00.npz"
+    ]  # fmt: skip
+
+
 def test_dask_local_cluster_gives_the_same_results(first_run, tmp_path):
     """Two worker processes of a LocalCluster, on the fixture's jobs but the three slowest
     (a cluster's start-up already costs seconds): every method, both failures."""
