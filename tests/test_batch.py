@@ -4,7 +4,8 @@ LocalCluster gives the same results; the job files and the engine's ordering.
 
 The batch of the module fixture: the thesis cases with the PCTOM and Ipopt, a jerk scale,
 the quintic, random joint waypoints on the elbow and on the UR5 URDF, one infeasible
-problem (torques at a fifth of the elbow's: gravity alone needs more) and one bad input."""
+problem (torques at a fifth of the elbow's: gravity alone needs more) and two bad inputs
+(an unknown limit set, a missing path file)."""
 
 from __future__ import annotations
 
@@ -61,6 +62,7 @@ JOBS = [
      ["--path", "parabolic", "--limits-file", "{dir}/weak.toml", "--method", "pctom"]),
     ("parabolic-no-set", 'path = "parabolic"\nlimits = "nope"',
      ["--path", "parabolic", "--limits", "nope"]),
+    ("missing-path-file", 'path = "nowhere.toml"', ["--path", "{dir}/nowhere.toml"]),
     ("parabolic-high-x10", 'path = "parabolic"\nlimits = "high"\njerk_scale = 10.0\n'
      "options = { intervals = 60 }", None),
     ("elbow-waypoints", f'robot = "elbow"\nwaypoints = {ELBOW_WAYPOINTS}\nmethod = "pctom"\n'
@@ -95,6 +97,7 @@ def test_batch_gives_what_spctom_solve_gives(first_run, tmp_path):
     assert rows["parabolic-weak"]["status"] == "infeasible"
     assert rows["parabolic-no-set"]["status"] == "bad_input"
     assert "nope" in rows["parabolic-no-set"]["message"]
+    assert "nowhere.toml" in rows["missing-path-file"]["message"]
     for name, _, argv in JOBS:
         if argv is None:
             continue
@@ -149,6 +152,9 @@ def test_plan_files_reload_and_certify_densely(first_run):
     folder, result = first_run
     plans = folder / "out" / "plans"
     for job in read_jobs(folder / "jobs.toml"):
+        if job.name == "missing-path-file":  # no fingerprint without the file: no record
+            assert not (plans / f"{job.name}.json").exists()
+            continue
         record = json.loads((plans / f"{job.name}.json").read_text())
         if record["status"] != "success":
             assert not (plans / f"{job.name}.npz").exists()
@@ -167,7 +173,9 @@ def test_a_rerun_resumes_every_job_and_rewrites_nothing(first_run):
     plans = folder / "out" / "plans"
     before = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in plans.iterdir()}
     again = batch.run(folder / "jobs.toml", folder / "out", workers=1, progress=False)
-    assert {r["run"] for r in again.rows} == {"resumed"}
+    runs = {r["job"]: r["run"] for r in again.rows}
+    assert runs.pop("missing-path-file") == "solved"  # tried again: the file may be there now
+    assert set(runs.values()) == {"resumed"}
     assert {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in plans.iterdir()} == before
 
 
@@ -400,3 +408,12 @@ def test_study_runner_runs_every_study_once_on_the_engine(tmp_path, monkeypatch)
     assert stamps["thesis_tables"][0] >= stamps["ftm_grid_sensitivity"][1]
     report = (tmp_path / "report.md").read_text()
     assert all(report.count(f"body of {n}\n") == 1 for n in runner.STUDIES)
+
+
+def test_parquet_summary_holds_the_csv_rows(first_run):
+    pq = pytest.importorskip("pyarrow.parquet", reason="pyarrow not installed: no Parquet")
+    folder, result = first_run
+    table = pq.read_table(folder / "out" / "summary.parquet").to_pylist()
+    assert [r["job"] for r in table] == [r["job"] for r in result.rows]
+    for row, stored in zip(result.rows, table, strict=True):
+        assert stored["status"] == row["status"] and stored["motion_time"] == row["motion_time"]

@@ -68,8 +68,9 @@ class Problem:
         return FsPath(self.robot or "").suffix == ".urdf"
 
     def model_key(self) -> tuple:
-        """What the built PathDynamics depends on (jobs with one key can share it)."""
-        return (self.robot_name, self.tip, self.path, self.waypoints, self.branch,
+        """What the built PathDynamics depends on (jobs with one key can share it); the
+        fields as given, so that no file is read."""
+        return (self.robot, self.tip, self.path, self.waypoints, self.branch,
                 self.plan_friction)  # fmt: skip
 
     def dynamics(self) -> PathDynamics:
