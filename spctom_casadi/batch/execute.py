@@ -68,6 +68,7 @@ def run(
         else:
             tasks.append(task)
     bar = _bar(len(jobs), len(rows), progress)
+    _advance(bar, rows, step=0)
     try:
         with Engine(workers, scheduler) as engine:
             for task, result, error in engine.run(tasks):
@@ -127,7 +128,7 @@ def _bar(total: int, initial: int, enabled: bool):
     )  # fmt: skip
 
 
-def _advance(bar, rows: dict[str, dict]) -> None:
+def _advance(bar, rows: dict[str, dict], step: int = 1) -> None:
     failed = sum(r["status"] != "success" for r in rows.values())
     bar.set_postfix_str(f"done {len(rows) - failed}, failed {failed}", refresh=False)
-    bar.update(1)
+    bar.update(step)
