@@ -300,7 +300,7 @@ def _add_batch(add) -> None:
     p = add(
         "batch",
         "plan every job of a TOML or CSV job file (resumable; local cores or Dask)",
-        "spctom batch jobs.toml --out out/batch   # README: the job file format",
+        "spctom batch jobs.toml --out out/batch   # docs/batch.md: the job file format",
     )
     p.add_argument("jobs", help="job file (.toml with [[job]] tables, or .csv)")
     p.add_argument("--out", required=True, help="output folder (plans/, summary.csv)")

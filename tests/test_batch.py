@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -417,3 +418,21 @@ def test_parquet_summary_holds_the_csv_rows(first_run):
     assert [r["job"] for r in table] == [r["job"] for r in result.rows]
     for row, stored in zip(result.rows, table, strict=True):
         assert stored["status"] == row["status"] and stored["motion_time"] == row["motion_time"]
+
+
+def test_jobs_on_one_model_share_it_until_its_file_changes(tmp_path):
+    """A worker builds the PathDynamics once for jobs that differ in limits, method or
+    options; an edited model file is a new model."""
+    from spctom_casadi.batch import work
+    from spctom_casadi.batch.jobs import Job
+    from spctom_casadi.batch.problem import Problem
+
+    path_file = tmp_path / "line.toml"
+    builtin = resources.files("spctom_casadi.models") / "paths" / "line.toml"
+    path_file.write_text(builtin.read_text())
+    a = Job("a", Problem(path=str(path_file), limits="low"), "pctom")
+    b = Job("b", Problem(path=str(path_file), limits="high", jerk_scale=2.0), "ipopt")
+    first = work.model(a)
+    assert work.model(b) is first
+    path_file.write_text(path_file.read_text() + "\n# edited\n")
+    assert work.model(a) is not first
