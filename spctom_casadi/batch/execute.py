@@ -57,6 +57,10 @@ def run(
     KeyboardInterrupt re-raised.
     """
     jobs = read_jobs(jobs) if isinstance(jobs, str | Path) else list(jobs)
+    names = [j.name for j in jobs]
+    if len(set(names)) < len(names):  # a name is a job's identity: its files, its resume
+        repeated = next(n for n in names if names.count(n) > 1)
+        raise ValueError(f"job name {repeated!r} appears more than once")
     store = Store(out)
     store.remove_temporaries()
     rows: dict[str, dict] = {}
