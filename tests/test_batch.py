@@ -379,6 +379,26 @@ def test_engine_starts_a_task_after_the_ones_it_follows(tmp_path):
     assert then_start >= first_end
 
 
+def _crash(folder: str) -> None:
+    with open(Path(folder, "attempts"), "a") as fh:
+        fh.write("x")
+    time.sleep(0.1)  # let the other worker take a task, which the crash then fails too
+    os._exit(1)  # as a segfault in a solver would end the worker
+
+
+def test_a_worker_crash_fails_only_the_task_that_causes_it(tmp_path):
+    """A worker that dies breaks the whole pool: the engine takes the tasks that were
+    running again in a new pool, a suspect alone, so that only the crashing task (run
+    twice: once with others, once alone) reports the crash."""
+    tasks = [Task("crash", _crash, (str(tmp_path),))]
+    tasks += [Task(f"ok{k}", _stamp, (str(tmp_path), f"ok{k}", 0.2)) for k in range(5)]
+    with Engine(workers=2) as engine:
+        outcome = {t.key: (value, error) for t, value, error in engine.run(tasks)}
+    assert all(outcome[f"ok{k}"] == (f"ok{k}", None) for k in range(5))
+    assert outcome["crash"][0] is None and "BrokenProcessPool" in type(outcome["crash"][1]).__name__
+    assert (tmp_path / "attempts").read_text() == "xx"
+
+
 def test_atomic_write_keeps_the_old_content_on_failure(tmp_path, monkeypatch):
     target = tmp_path / "plan.json"
     target.write_bytes(b"old")

@@ -4,7 +4,8 @@ One interface for the three (:class:`Engine`): tasks (a picklable function and i
 arguments, optionally ``after`` other tasks) go in, ``(task, value, error)`` come out as they
 finish. The scheduling itself is the existing engines' (``concurrent.futures`` and
 ``dask.distributed``); the only logic here is holding a task back until the tasks it comes
-after have finished, and stopping promptly: on Ctrl-C (or any error in the caller) the local
+after have finished, taking the tasks of a crashed local worker again in a new pool, and
+stopping promptly: on Ctrl-C (or any error in the caller) the local
 workers are terminated and the cluster's futures cancelled, so no task is left running.
 
 Local workers ignore SIGINT: a Ctrl-C at the terminal reaches the whole process group, and
@@ -54,6 +55,44 @@ class _Now:
             self.error = err
 
 
+class _Queue:
+    """The tasks not yet started: which may start now, and which a crash sends back.
+
+    A task that was running when a local worker died may not be the one that killed it: it
+    is taken again, alone (nothing else runs beside a suspect), so that a second crash names
+    the task that causes it, which is then reported with the crash as its error.
+    """
+
+    def __init__(self, tasks: Iterable[Task]) -> None:
+        self.waiting = {t.key: t for t in tasks}
+        self.keys, self.finished, self.suspects = set(self.waiting), set(), set()
+
+    def ready(self, running: list[Task], slots: int) -> list[Task]:
+        """The tasks to start now, in order: free slots, predecessors done, suspects alone."""
+        if any(t.key in self.suspects for t in running):
+            return []
+        out = []
+        for key, t in list(self.waiting.items()):
+            if len(running) + len(out) >= slots:
+                break
+            if not all(a in self.finished or a not in self.keys for a in t.after):
+                continue
+            if key in self.suspects:
+                if running or out:
+                    continue
+                return [self.waiting.pop(key)]
+            out.append(self.waiting.pop(key))
+        return out
+
+    def retry(self, task: Task) -> bool:
+        """Take ``task`` again after a crash (False: it crashed running alone)."""
+        if task.key in self.suspects:
+            return False
+        self.suspects.add(task.key)
+        self.waiting[task.key] = task
+        return True
+
+
 def _worker_start() -> None:
     """A local worker ignores SIGINT and ends when the batch process dies (SIGKILL, crash):
     a pool worker would otherwise go on with the queued tasks, for nobody."""
@@ -89,8 +128,21 @@ class Engine:
         if self.kind == "dask":
             self._client, self._own_client = _dask_client(self.scheduler)
         elif self.kind == "pool":
-            self._pool = futures.ProcessPoolExecutor(self.workers, initializer=_worker_start)
+            self._pool = self._new_pool()
         return self
+
+    def _new_pool(self) -> futures.ProcessPoolExecutor:
+        return futures.ProcessPoolExecutor(self.workers, initializer=_worker_start)
+
+    def _crashed(self, error) -> bool:
+        """A local worker died (a segfault, the OOM killer): the pool is broken and every
+        task in it failed with it. A new pool takes the tasks again."""
+        if not isinstance(error, futures.process.BrokenProcessPool):
+            return False
+        if getattr(self._pool, "_broken", False):
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new_pool()
+        return True
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if self._pool is not None:
@@ -102,21 +154,27 @@ class Engine:
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, object, BaseException | None]]:
         """Each task's ``(task, value, error)`` as it finishes (``error`` None on success)."""
-        waiting = {t.key: t for t in tasks}
-        keys, finished, running = set(waiting), set(), {}
+        state = _Queue(tasks)
+        running: dict = {}
         try:
-            while waiting or running:
-                for key, t in list(waiting.items()):
-                    if all(a in finished or a not in keys for a in t.after):
-                        running[self._submit(t)] = t
-                        del waiting[key]
+            while state.waiting or running:
+                for t in state.ready(list(running.values()), self._slots()):
+                    running[self._submit(t)] = t
                 for handle in self._wait(list(running)):
                     task = running.pop(handle)
-                    finished.add(task.key)
-                    yield (task, *self._outcome(handle))
+                    value, error = self._outcome(handle)
+                    if self._crashed(error) and state.retry(task):
+                        continue
+                    state.finished.add(task.key)
+                    yield task, value, error
         finally:
             if running and self._client is not None:  # interrupted: stop the cluster's work
                 self._client.cancel(list(running))
+
+    def _slots(self) -> int:
+        """Tasks in flight at once: a pool gets one per worker, so that a crash fails only
+        the running tasks (a cluster schedules all of them itself)."""
+        return self.workers if self._pool is not None else 1 << 30
 
     def _submit(self, task: Task):
         if self._pool is not None:
