@@ -379,6 +379,22 @@ def test_engine_starts_a_task_after_the_ones_it_follows(tmp_path):
     assert then_start >= first_end
 
 
+def _swallow_ctrl_c() -> str:
+    """What CasADi and Ipopt may do with a Ctrl-C: catch it and return a failure."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)
+    except KeyboardInterrupt:
+        return "not_converged"
+    return "no signal"
+
+
+def test_a_ctrl_c_caught_inside_a_serial_task_still_stops_the_run():
+    with Engine(workers=1) as engine, pytest.raises(KeyboardInterrupt):
+        for _ in engine.run([Task("solve", _swallow_ctrl_c), Task("next", time.sleep, (0,))]):
+            pytest.fail("the swallowed Ctrl-C's result reached the caller")
+
+
 def _crash(folder: str) -> None:
     with open(Path(folder, "attempts"), "a") as fh:
         fh.write("x")

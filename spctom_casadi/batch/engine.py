@@ -22,6 +22,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from concurrent import futures
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 PARENT_POLL_SECONDS = 0.5
@@ -115,8 +116,8 @@ class Engine:
     def __init__(self, workers: int | None = None, scheduler=None) -> None:
         self.workers = workers or default_workers()
         self.scheduler = scheduler
-        self._pool = self._client = None
-        self._own_client = False
+        self._pool = self._client = self._sigint = None
+        self._own_client = self._interrupted = False
 
     @property
     def kind(self) -> str:
@@ -129,7 +130,15 @@ class Engine:
             self._client, self._own_client = _dask_client(self.scheduler)
         elif self.kind == "pool":
             self._pool = self._new_pool()
+        elif threading.current_thread() is threading.main_thread():
+            self._sigint = signal.signal(signal.SIGINT, self._note_sigint)
         return self
+
+    def _note_sigint(self, signum, frame) -> None:
+        """Ctrl-C while a task runs here: CasADi and Ipopt may catch the KeyboardInterrupt
+        and return a failure instead; noted, that result is dropped (:meth:`_outcome`)."""
+        self._interrupted = True
+        signal.default_int_handler(signum, frame)
 
     def _new_pool(self) -> futures.ProcessPoolExecutor:
         return futures.ProcessPoolExecutor(self.workers, initializer=_worker_start)
@@ -137,7 +146,7 @@ class Engine:
     def _crashed(self, error) -> bool:
         """A local worker died (a segfault, the OOM killer): the pool is broken and every
         task in it failed with it. A new pool takes the tasks again."""
-        if not isinstance(error, futures.process.BrokenProcessPool):
+        if not isinstance(error, BrokenProcessPool):
             return False
         if getattr(self._pool, "_broken", False):
             self._pool.shutdown(wait=False, cancel_futures=True)
@@ -151,6 +160,8 @@ class Engine:
             self._pool.shutdown(wait=exc_type is None, cancel_futures=True)
         if self._own_client:
             self._client.close()
+        if self._sigint is not None:
+            signal.signal(signal.SIGINT, self._sigint)
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, object, BaseException | None]]:
         """Each task's ``(task, value, error)`` as it finishes (``error`` None on success)."""
@@ -194,9 +205,10 @@ class Engine:
         handles[0].run()
         return handles[:1]
 
-    @staticmethod
-    def _outcome(handle) -> tuple[object, BaseException | None]:
+    def _outcome(self, handle) -> tuple[object, BaseException | None]:
         if isinstance(handle, _Now):
+            if self._interrupted:
+                raise KeyboardInterrupt
             return handle.value, handle.error
         try:
             return handle.result(), None
