@@ -10,6 +10,7 @@ Examples::
                  --limits fast --csv plan.csv --rate 200
     spctom simulate --robot scorbot --path line --method ipopt --limits low
     spctom study all --out results/
+    spctom batch jobs.toml --out out/batch
 
 Exit status: 0 success, 2 bad input, 3 no plan (the solver's status is printed), 130 Ctrl-C.
 The outputs of a run are written atomically and only once it succeeded; a failing run leaves
@@ -24,24 +25,18 @@ import json
 import math
 import signal
 import sys
-import time
 from pathlib import Path as FsPath
 
 import numpy as np
 
 from spctom_casadi import solvers
 from spctom_casadi.atomic import StagedOutputs, atomic_write, check_writable, remove_quietly
+from spctom_casadi.batch.problem import Problem, failure_report, solve_problem
 from spctom_casadi.errors import PathError, PlanningError, Status
 from spctom_casadi.model.files import (
     ModelFileError,
     builtin_names,
     limit_set_names,
-    load_joint_limits,
-    load_limits,
-    load_robot,
-    load_robot_path,
-    model_file,
-    path_robot,
 )
 from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
 from spctom_casadi.solvers import METHODS
@@ -116,54 +111,22 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
 
 
 def _problem(args) -> tuple[PathDynamics, object]:
-    robot_name = args.robot or path_robot(args.path) or "elbow"
-    robot = load_robot(robot_name, tip_link=args.tip)
-    limits = None
-    if hasattr(args, "limits"):  # every file is read and checked before the dynamics are built
-        limits = _limits(args, robot, robot_name)
-        if args.tool_speed is not None:
-            limits = limits.with_tool_speed(args.tool_speed)
-    dyn = PathDynamics(
-        robot,
-        load_robot_path(args.path, robot),
+    """The problem the flags name, built as a batch job's is (:class:`Problem`); every file
+    is read and checked before the dynamics are built."""
+    problem = Problem(
+        path=args.path,
+        robot=args.robot,
+        tip=args.tip,
         branch=args.branch,
         plan_friction=args.plan_friction,
+        limits=getattr(args, "limits", None),
+        limits_file=getattr(args, "limits_file", None),
+        tool_speed=getattr(args, "tool_speed", None),
         check_position_limits=not args.no_position_limits,
     )
-    return dyn, limits
-
-
-def _limits(args, robot, robot_name: str):
-    """A URDF robot's limits: a joint-name limits file, else the URDF's own; a TOML robot's:
-    --limits-file, else the built-in robot's own file."""
-    if FsPath(robot_name).suffix == ".urdf":
-        if args.limits:
-            raise ValueError(
-                f"--limits {args.limits}: limit sets are for TOML robots; a URDF robot takes "
-                "a joint-name --limits-file (docs/own_robot.md)"
-            )
-        if args.limits_file:
-            return load_joint_limits(args.limits_file, robot)
-        return robot.limits.planning_limits(name="urdf")
-    source = _limits_source(args, robot_name)
-    limits = load_limits(source, args.limits or "medium")
-    try:
-        limits.check_robot(robot.n)
-    except ValueError as err:
-        raise ValueError(f"{model_file('limits', source)}: {err}") from err
-    return limits
-
-
-def _limits_source(args, robot_name: str) -> str:
-    """The limits file: --limits-file, else the built-in robot's; a robot file has none."""
-    if args.limits_file:
-        return args.limits_file
-    if FsPath(robot_name).suffix == ".toml" or FsPath(robot_name).exists():
-        raise ValueError(
-            f"{robot_name}: a robot file holds no limits; give them with --limits-file "
-            "(a copy of models/limits/elbow.toml)"
-        )
-    return robot_name
+    robot = problem.load_robot()
+    limits = problem.limits_for(robot) if hasattr(args, "limits") else None
+    return problem.dynamics(robot), limits
 
 
 def cmd_models(args) -> int:
@@ -193,9 +156,14 @@ def cmd_coefficients(args) -> int:
 
 
 def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
-    """The CLI's options for one solver; every solver returns a certified Trajectory or
-    raises PlanningError (:func:`spctom_casadi.solvers.solve`)."""
-    options = {
+    """One solver with the CLI's options: a certified Trajectory or PlanningError
+    (:func:`spctom_casadi.solvers.solve`)."""
+    return solvers.solve(method, dyn, limits, **solver_options(method, args))
+
+
+def solver_options(method: str, args) -> dict:
+    """The solver keywords the command-line flags give (shared with batch jobs)."""
+    return {
         "pctom": {"intervals": 1000 if args.grid is None else args.grid, "progress": _progress},
         "ipopt": {
             "intervals": args.intervals,
@@ -205,7 +173,6 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
         },
         "ftm": {"progress": _progress},
     }.get(method, {})
-    return solvers.solve(method, dyn, limits, **options)
 
 
 def summary_line(traj: Trajectory) -> str:
@@ -222,17 +189,14 @@ def summary_line(traj: Trajectory) -> str:
 def cmd_solve(args) -> int:
     _check_outputs(args)
     dyn, limits = _problem(args)
-    t0 = time.perf_counter()
-    try:
-        traj = solve(args.method, dyn, limits, args)
-    except PlanningError as err:
-        _raise_if_interrupted(err)
-        print(f"no plan: {err}", file=sys.stderr)
-        _write_failure(args, dyn, limits, err)
+    outcome = solve_problem(dyn, limits, args.method, solver_options(args.method, args))
+    if not outcome.ok:
+        _raise_if_interrupted(outcome.status)
+        print(f"no plan: {outcome.status}: {outcome.message}", file=sys.stderr)
+        _write_failure(args, failure_report(dyn, limits, args.method, outcome))
         return EXIT_NO_PLAN
-    traj.info.wall_seconds = time.perf_counter() - t0
-    print(summary_line(traj))
-    _export(traj, args)
+    print(summary_line(outcome.trajectory))
+    _export(outcome.trajectory, args)
     return 0
 
 
@@ -248,24 +212,16 @@ def _discard_outputs(args) -> None:
             remove_quietly(getattr(args, k))
 
 
-def _raise_if_interrupted(err: PlanningError) -> None:
+def _raise_if_interrupted(status: str) -> None:
     """Ipopt turns Ctrl-C into NonIpopt_Exception_Thrown: a failure that is an interrupt."""
-    if _SIGINT["received"] or err.status == Status.INTERRUPTED:
-        raise KeyboardInterrupt from err
+    if _SIGINT["received"] or status == Status.INTERRUPTED:
+        raise KeyboardInterrupt
 
 
-def _write_failure(args, dyn, limits, err: PlanningError) -> None:
+def _write_failure(args, report: dict) -> None:
     """Exit 3: the --json gets the failure report (status, message), nothing else is left."""
     _discard_outputs(args)
     if args.json:
-        report = {
-            "robot": dyn.robot.name,
-            "path": dyn.path.name,
-            "limits": limits.name,
-            "method": args.method,
-            "status": str(err.status),
-            "message": err.message,
-        }
         with atomic_write(args.json) as fh:
             json.dump(report, fh, indent=2, default=str)
 
@@ -294,7 +250,7 @@ def cmd_simulate(args) -> int:
     try:
         traj = solve(args.method, dyn, limits, args)
     except PlanningError as err:
-        _raise_if_interrupted(err)
+        _raise_if_interrupted(err.status)
         print(f"no plan: {err}", file=sys.stderr)
         _discard_outputs(args)
         return EXIT_NO_PLAN
@@ -365,6 +321,24 @@ def cmd_study(args) -> int:
         raise ValueError(f"study --out {out} is a file, not a folder")
     check_writable(out / "report.md")
     return run_studies(args.name, out, progress=_progress)
+
+
+def cmd_batch(args) -> int:
+    from spctom_casadi import batch
+
+    result = batch.run(
+        args.jobs,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        retry_failed=args.retry_failed,
+        force=args.force,
+        progress=not args.quiet,
+    )
+    for row in result.failed:
+        print(f"{row['job']}: {row['status']}: {row['message']}", file=sys.stderr)
+    print(f"batch: {result.counts()}; wrote {', '.join(map(str, result.files))}")
+    return EXIT_NO_PLAN if result.failed else 0
 
 
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
@@ -468,7 +442,23 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("name", help="study name or 'all'")
     p.add_argument("--out", default="results", help="output folder (default results/)")
+    _add_batch(add)
     return ap
+
+
+def _add_batch(add) -> None:
+    p = add(
+        "batch",
+        "plan every job of a TOML or CSV job file (resumable; local cores or Dask)",
+        "spctom batch jobs.toml --out out/batch   # docs/batch.md: the job file format",
+    )
+    p.add_argument("jobs", help="job file (.toml with [[job]] tables, or .csv)")
+    p.add_argument("--out", required=True, help="output folder (plans/, summary.csv)")
+    p.add_argument("--workers", type=int, help="local processes (default: every core)")
+    p.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--retry-failed", action="store_true", help="solve failed jobs again")
+    p.add_argument("--force", action="store_true", help="solve every job again")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 COMMANDS = {
@@ -478,6 +468,7 @@ COMMANDS = {
     "simulate": cmd_simulate,
     "retime": cmd_retime,
     "study": cmd_study,
+    "batch": cmd_batch,
 }
 
 

@@ -343,21 +343,28 @@ class Trajectory:
             w.writerows(np.column_stack(cols).tolist())
 
     def save(self, path) -> None:
-        """The nodes and diagnostics (NPZ), to be reloaded by :meth:`load` without a solve."""
+        """The nodes and diagnostics (NPZ), to be reloaded by :meth:`load` without a solve;
+        ``path`` a file name (written atomically) or an open binary file."""
+        if hasattr(path, "write"):
+            self._savez(path)
+            return
         with atomic_write(path, "wb") as fh:
-            np.savez(
-                fh,
-                t=self.t,
-                s=self.s,
-                sd=self.sd,
-                sdd=self.sdd,
-                sddd=self.sddd,
-                method=self.method,
-                status=str(self.status),
-                sdd_jumps=self.sdd_jumps,
-                info=json.dumps(_jsonable(self.info), default=str),
-                info_type=_type_name(self.info),
-            )
+            self._savez(fh)
+
+    def _savez(self, fh) -> None:
+        np.savez(
+            fh,
+            t=self.t,
+            s=self.s,
+            sd=self.sd,
+            sdd=self.sdd,
+            sddd=self.sddd,
+            method=self.method,
+            status=str(self.status),
+            sdd_jumps=self.sdd_jumps,
+            info=json.dumps(_jsonable(self.info), default=str),
+            info_type=_type_name(self.info),
+        )
 
     @classmethod
     def load(cls, path, dynamics: PathDynamics, limits: Limits) -> Trajectory:
