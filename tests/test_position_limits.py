@@ -17,6 +17,7 @@ import pytest
 
 import spctom_casadi as sc
 from spctom_casadi.errors import ModelFileError, PathError
+from spctom_casadi.model.files import model_file
 from spctom_casadi.model.joint_path import waypoint_path
 
 DATA = FsPath(__file__).parent / "data"
@@ -119,7 +120,7 @@ def test_waypoint_outside_the_limits_is_an_error(panda):
 
 
 def test_robot_file_position_limits(tmp_path):
-    text = (FsPath(sc.__file__).parent.parent / "models" / "robots" / "elbow.toml").read_text()
+    text = model_file("robots", "elbow").read_text()
     file = tmp_path / "elbow_limited.toml"
     file.write_text(text + "\n[limits]\nposition = [[-3, 3], [-3, 3], [-0.5, 0.5]]\n")
     robot = sc.load_robot(file)

@@ -140,7 +140,7 @@ def _locate(kind: str, name_or_path: str | FsPath) -> FsPath:
         if not candidate.is_file():
             raise ModelFileError(f"no such {_noun(kind)} file: {candidate}")
         return candidate
-    builtin = resources.files("spctom_casadi.models") / kind / f"{name_or_path}.toml"
+    builtin = builtin_folder(kind) / f"{name_or_path}.toml"
     if not builtin.is_file():
         raise ModelFileError(
             f"unknown {kind[:-1]} {str(name_or_path)!r}; built-in: {', '.join(builtin_names(kind))}"
@@ -158,9 +158,23 @@ def _noun(kind: str) -> str:
     return {"robots": "robot", "paths": "path"}.get(kind, kind)
 
 
+def builtin_folder(kind: str):
+    """The folder of the built-in files of one kind ('robots', 'paths', 'limits').
+
+    Installed, they are the package data ``spctom_casadi.models`` (the top-level ``models/``
+    of the repository, shipped inside the package: docs/architecture.md). Imported from a
+    source checkout (Python started in the repository's folder, which then shadows an
+    installed copy), that package does not exist: the checkout's own ``models/`` is used.
+    """
+    try:
+        return resources.files("spctom_casadi.models") / kind
+    except ModuleNotFoundError:
+        return FsPath(__file__).resolve().parents[2] / "models" / kind
+
+
 def builtin_names(kind: str) -> list[str]:
     """Names of the built-in files of one kind ('robots', 'paths', 'limits')."""
-    folder = resources.files("spctom_casadi.models") / kind
+    folder = builtin_folder(kind)
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
