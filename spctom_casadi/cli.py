@@ -104,6 +104,11 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
         )
         p.add_argument("--tool-speed", type=float, help="tool point speed limit [m/s]")
         p.add_argument(
+            "--tool-acceleration",
+            type=float,
+            help="tool point acceleration limit along each base-frame axis [m/s^2]",
+        )
+        p.add_argument(
             "--limits-file",
             help="limits .toml file (default: the robot's; for a URDF robot a file keyed by "
             "joint name, default: the URDF's effort and velocity limits)",
@@ -122,6 +127,7 @@ def _problem(args) -> tuple[PathDynamics, object]:
         limits=getattr(args, "limits", None),
         limits_file=getattr(args, "limits_file", None),
         tool_speed=getattr(args, "tool_speed", None),
+        tool_acceleration=getattr(args, "tool_acceleration", None),
         check_position_limits=not args.no_position_limits,
     )
     robot = problem.load_robot()

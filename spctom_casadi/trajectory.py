@@ -88,6 +88,7 @@ class Samples:
     torque: np.ndarray
     torque_rate: np.ndarray
     tool_speed: np.ndarray | None = None  # |dr/ds| sd of the tool point [m/s]
+    tool_acceleration: np.ndarray | None = None  # r' sdd + r'' sd^2 per axis [m/s^2]
 
 
 @dataclass
@@ -169,6 +170,7 @@ class Trajectory:
             co.torque(sd, sdd),
             co.torque_rate(sd, sdd, sddd),
             np.linalg.norm(co.dr, axis=1) * sd,
+            co.dr * sdd[:, None] + co.ddr * sd[:, None] ** 2,
         )
 
     def resample(self, rate_hz: float) -> Samples:
@@ -190,6 +192,8 @@ class Trajectory:
     def check(self, per_interval: int = DENSE_PER_INTERVAL, tolerance: float = TOLERANCE) -> Check:
         """Worst ratio of every limited quantity over the dense resampling (1 = on the
         limit), where it occurs, and the motion's defects; stored on the result."""
+        if self.limits.has_tool_limits and not self.dynamics.has_tool_point:
+            raise ValueError("tool limits on a path without a tool point: nothing to check")
         d = self.dense(per_interval)
         ratios, t_worst = {}, {}
         for kind, values in limited_values(d, self.limits):

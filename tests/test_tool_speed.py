@@ -75,3 +75,34 @@ def test_tool_speed_in_the_limits_file(tmp_path, ur5):
     file.write_text("tool_speed = -1\n")
     with pytest.raises(sc.ModelFileError, match="lim.toml, line 1: .*tool_speed_max must be"):
         load_joint_limits(file, ur5)
+
+
+ACCELERATION = 1.0  # [m/s^2] per axis: well below what the torque limits allow on this line
+
+
+def _measured_acceleration(ur5, traj, rate=5000.0):
+    """The tool point's acceleration per axis, second central differences of FK in time."""
+    q = traj.resample(rate).q
+    p = np.array([(np.asarray(ur5.pose(qi)) @ OFFSET)[:3, 3] for qi in q])
+    return (p[2:] - 2 * p[1:-1] + p[:-2]) * rate**2
+
+
+@pytest.mark.parametrize("method", ["pctom", "ipopt"])
+def test_planned_tool_acceleration_within_the_limit(ur5, weld, method):
+    torque = ur5.limits.effort
+    limits = sc.Limits.symmetric(torque, 10 * torque).with_tool_acceleration(ACCELERATION)
+    options = {"intervals": 100} if method == "ipopt" else {}
+    traj = solvers.solve(method, weld, limits, **options)
+    worst = np.abs(_measured_acceleration(ur5, traj)).max()
+    # the certificate's 0.1 %; a second difference over 2 steps of 0.2 ms is a mean of the
+    # acceleration over them, so it never exceeds the worst value (round-off: 1e-16 m / dt^2
+    # = 3e-9 m/s^2)
+    assert worst <= ACCELERATION * 1.001 + 1e-8
+    assert worst >= 0.99 * ACCELERATION  # the limit is active on this line
+    # the certificate's own figure agrees with the measured one
+    assert traj.check_result.ratios["tool_acceleration"] == pytest.approx(
+        worst / ACCELERATION, abs=1e-2
+    )
+    # rest to rest along 0.35 m with |a| <= ACCELERATION on the line's main axis (y: 0.3 m of
+    # it): at least the bang-bang time 2 sqrt(0.3 / a) of that axis
+    assert traj.motion_time >= 2 * np.sqrt(0.3 / ACCELERATION) * (1 - 1e-3)

@@ -38,7 +38,7 @@ from spctom_casadi.solvers import METHODS
 
 PROBLEM_KEYS = (
     "path", "robot", "tip", "waypoints", "branch", "plan_friction", "limits", "limits_file",
-    "jerk_scale", "tool_speed", "check_position_limits",
+    "jerk_scale", "tool_speed", "tool_acceleration", "check_position_limits",
 )  # fmt: skip
 JOB_KEYS = ("name", "method", "options", *PROBLEM_KEYS)
 NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
@@ -152,6 +152,7 @@ def _csv_entries(text: str) -> list[tuple[int, dict]]:
             for key, kind in (
                 ("jerk_scale", float),
                 ("tool_speed", float),
+                ("tool_acceleration", float),
                 ("plan_friction", _boolean),
                 ("check_position_limits", _boolean),
             ):

@@ -37,7 +37,8 @@ class Problem:
     quintic spline through them, :func:`~spctom_casadi.model.joint_path.waypoint_path`);
     ``limits_file`` and its set ``limits`` (a TOML robot: default its built-in file, set
     medium; a URDF robot: a file keyed by joint name, default the URDF's own effort and
-    velocity limits, no sets); ``tool_speed`` [m/s] adds a tool-speed limit; ``jerk_scale``
+    velocity limits, no sets); ``tool_speed`` [m/s] and ``tool_acceleration`` [m/s^2, per
+    axis] add limits on the tool point's motion; ``jerk_scale``
     multiplies the torque-rate limits (:meth:`Limits.scale_jerk`);
     ``check_position_limits``: refuse a path that leaves the joint position limits.
     """
@@ -52,6 +53,7 @@ class Problem:
     limits_file: str | None = None
     jerk_scale: float = 1.0
     tool_speed: float | None = None
+    tool_acceleration: float | None = None
     check_position_limits: bool = True
     name: str = ""  # the joint path's name when built from waypoints
 
@@ -103,6 +105,8 @@ class Problem:
         limits = self._urdf_limits(robot) if self.is_urdf else self._file_limits(robot)
         if self.tool_speed is not None:
             limits = limits.with_tool_speed(self.tool_speed)
+        if self.tool_acceleration is not None:
+            limits = limits.with_tool_acceleration(self.tool_acceleration)
         return limits.scale_jerk(self.jerk_scale) if self.jerk_scale != 1.0 else limits
 
     def _urdf_limits(self, robot: Robot) -> Limits:

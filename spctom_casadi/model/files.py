@@ -428,11 +428,13 @@ def load_joint_limits(path: str | FsPath, robot: Robot) -> Limits:
     [rad/s^2] and ``jerk`` [rad/s^3], all symmetric (|x| <= value). A missing ``torque`` or
     ``velocity`` is the model's (a URDF's effort and velocity, ``robot.limits``); the others
     have no default: give them for every joint or for none. A top-level ``tool_speed``
-    [m/s] bounds the speed of the tool point. An unknown joint name or key is an error naming
+    [m/s] bounds the speed of the tool point, ``tool_acceleration`` [m/s^2] its acceleration
+    along each axis of the base frame. An unknown joint name or key is an error naming
     the file and the line.
     """
     f = _File("limits", path)
-    unknown_top = set(f.data) - {"name", "description", "default", "joints", "tool_speed"}
+    tool = ("tool_speed", "tool_acceleration")
+    unknown_top = set(f.data) - {"name", "description", "default", "joints", *tool}
     if unknown_top:
         raise ModelFileError(f"{f.path}: unknown key {sorted(unknown_top)[0]!r}")
     default = _joint_limit_table(f, f.get("default", default={}), "[default]")
@@ -459,13 +461,15 @@ def load_joint_limits(path: str | FsPath, robot: Robot) -> Limits:
         ).with_joint_limits(values["velocity"], values["acceleration"], values["jerk"])
     except ValueError as err:
         raise ModelFileError(str(err)) from err
-    speed = f.get("tool_speed", default=None)
-    if speed is None:
-        return limits
-    try:
-        return limits.with_tool_speed(speed)
-    except (TypeError, ValueError) as err:
-        raise ModelFileError(f"{f.path}, line {f.line_of('tool_speed')}: {err}") from err
+    for key in tool:  # Limits.with_tool_speed, with_tool_acceleration
+        value = f.get(key, default=None)
+        if value is None:
+            continue
+        try:
+            limits = getattr(limits, f"with_{key}")(value)
+        except (TypeError, ValueError) as err:
+            raise ModelFileError(f"{f.path}, line {f.line_of(key)}: {err}") from err
+    return limits
 
 
 def _joint_limit_table(f: _File, table, where: str) -> dict:

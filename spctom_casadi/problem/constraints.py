@@ -10,7 +10,9 @@ Second-order rows (torque (2.37), joint velocity and joint acceleration), per ro
 - joint velocity ``|q' sd| <= v``, squared to stay linear in x = sd^2: P = 0, Q = q'^2,
   R = 0, bounds [-v^2, v^2];
 - tool speed ``|r' sd| <= v_tool`` (r the tool point), squared likewise: one row, P = 0,
-  Q = |r'|^2, R = 0, bounds [-v_tool^2, v_tool^2].
+  Q = |r'|^2, R = 0, bounds [-v_tool^2, v_tool^2];
+- tool acceleration ``r' sdd + r'' sd^2`` per axis of the base frame: three rows, P = r',
+  Q = r'', R = 0, bounds [-a_tool, a_tool].
 
 Third-order rows (torque rate (2.31) and joint jerk), per row r::
 
@@ -83,6 +85,12 @@ def _tool_speed(co, zero):
     return none, speed2, none, none
 
 
+def _tool_acceleration(co, zero):
+    """r' sdd + r'' sd^2 per Cartesian axis (3 rows): P = r', Q = r'', R = S = 0."""
+    none = co.dr * 0
+    return co.dr, co.ddr, none, none
+
+
 # Per kind of limit (limits.KINDS): its row coefficients, (P, Q, R, S) for order 2 or
 # (a, b, c, d, e, f) for order 3, and the power its bound is raised to in the row.
 ROW_FORMULAS = {
@@ -92,6 +100,7 @@ ROW_FORMULAS = {
     "joint_velocity": (_joint_velocity, 2),  # |q' sd| <= v squared: linear in x = sd^2
     "joint_jerk": (_joint_jerk, 1),
     "tool_speed": (_tool_speed, 2),
+    "tool_acceleration": (_tool_acceleration, 1),
 }
 
 
@@ -102,7 +111,8 @@ def row_bounds(limits: Limits, order: int) -> tuple[np.ndarray, np.ndarray, tupl
         if kind.order != order:
             continue
         power = ROW_FORMULAS[kind.name][1]
-        k_lo, k_hi = kind.bounds(limits)
+        size = (kind.rows(limits.n),)  # a scalar bound holds for each of its rows
+        k_lo, k_hi = (np.broadcast_to(b, size) for b in kind.bounds(limits))
         lo.append(-(np.abs(k_lo) ** power) if power != 1 else k_lo)
         hi.append(k_hi**power)
         names += [kind.name] * kind.rows(limits.n)

@@ -54,13 +54,15 @@ class Coefficients:
     Fv: np.ndarray | None = None  # planned viscous friction, viscous q': torque Fv sd
     dFv: np.ndarray | None = None  # its s-derivative, viscous q''
     dr: np.ndarray | None = None  # tool point velocity per unit s, dr/ds (len(s), 3) [m]
+    ddr: np.ndarray | None = None  # its s-derivative, d2r/ds2 (len(s), 3) [m]
 
     def __post_init__(self) -> None:
         for name in ("Fc", "Fv", "dFv"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros_like(self.A))
-        if self.dr is None:
-            self.dr = np.zeros((self.A.shape[0], 3))
+        for name in ("dr", "ddr"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros((self.A.shape[0], 3)))
 
     def slice(self, index) -> Coefficients:
         """The same quantities at the grid points ``index`` (a slice or an index array)."""
@@ -131,9 +133,10 @@ class PathDynamics:
         if plan_friction and robot.friction is None:
             raise ValueError(f"robot {robot.name!r} has no friction parameters to plan with")
         self.plan_friction = plan_friction
-        exprs = self._expressions(self.q_expr) + [self._tool_velocity()]
+        dr = self._tool_velocity()
+        exprs = self._expressions(self.q_expr) + [dr, ca.jacobian(dr, self.s)]
         self.function = ca.Function(
-            "path_dynamics", [self.s], exprs, ["s"], [*FIELDS, "dr"], {"cse": True}
+            "path_dynamics", [self.s], exprs, ["s"], [*FIELDS, "dr", "ddr"], {"cse": True}
         )
         # one dense output for numeric work; built from the CSE'd Function's own algorithm
         # (calling it on SX keeps its shared subexpressions: no second CSE pass)
@@ -270,8 +273,8 @@ class PathDynamics:
             self._mapped[N] = self._numeric.map(N)
         # Through CasADi's buffer interface, straight into numpy memory: converting the DM
         # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
-        width = len(FIELDS) * self.n  # every field (n values each), then the tool velocity dr
-        out = np.empty((N, width + 3))
+        width = len(FIELDS) * self.n  # every field (n values each), then dr and ddr (3 each)
+        out = np.empty((N, width + 6))
         buffer, run = self._mapped[N].buffer()
         buffer.set_arg(0, memoryview(s_grid))
         buffer.set_res(0, memoryview(out))
@@ -280,7 +283,8 @@ class PathDynamics:
         s_grid.flags.writeable = False
         per_field = out[:, :width].reshape(N, len(FIELDS), self.n)  # DM columns: the s points
         arrays = {k: per_field[:, i] for i, k in enumerate(FIELDS)}
-        return Coefficients(s=s_grid, dr=out[:, width:], **arrays)
+        tool = {"dr": out[:, width : width + 3], "ddr": out[:, width + 3 :]}
+        return Coefficients(s=s_grid, **tool, **arrays)
 
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""

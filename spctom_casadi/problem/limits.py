@@ -21,9 +21,9 @@ class LimitKind:
     ``fields``: the :class:`Limits` fields, (min, max) or (max,) for a symmetric bound.
     ``sampled``: the :class:`~spctom_casadi.trajectory.Samples` attribute the dense check
     compares. ``label``, ``units``: for plots and messages. ``file_key``: the key of a limits
-    file (None: read by the file's own rules, as torque and the jerk sets are). ``per_joint``:
-    one row per joint (a vector field), or one row for the whole arm (a scalar field, as the
-    tool speed).
+    file (None: read by the file's own rules, as torque and the jerk sets are). ``size``:
+    None for one row per joint (a vector field); else the fixed number of rows of a scalar
+    field (the tool speed: 1 row; the tool acceleration: one per Cartesian axis, 3).
     """
 
     name: str
@@ -33,11 +33,15 @@ class LimitKind:
     label: str
     units: str
     file_key: str | None = None
-    per_joint: bool = True
+    size: int | None = None
+
+    @property
+    def per_joint(self) -> bool:
+        return self.size is None
 
     def rows(self, n: int) -> int:
         """How many rows (and ratios per sample) the kind has on an n-joint robot."""
-        return n if self.per_joint else 1
+        return n if self.size is None else self.size
 
     def present(self, limits: Limits) -> bool:
         return getattr(limits, self.fields[-1]) is not None
@@ -76,7 +80,17 @@ KINDS = (
         "tool speed",
         "m/s",
         "tool_speed",
-        per_joint=False,
+        size=1,
+    ),
+    LimitKind(
+        "tool_acceleration",
+        2,
+        ("tool_acceleration_max",),
+        "tool_acceleration",
+        "tool acceleration (per axis)",
+        "m/s²",
+        "tool_acceleration",
+        size=3,
     ),
 )
 KIND = {k.name: k for k in KINDS}
@@ -109,6 +123,9 @@ class Limits:
     acceleration_max: np.ndarray | None = None  # |qdd| [rad/s^2], optional
     joint_jerk_max: np.ndarray | None = None  # |qddd| [rad/s^3], optional
     tool_speed_max: float | None = None  # |dr/dt| of the tool point [m/s], optional
+    # |d2x/dt2|, |d2y/dt2|, |d2z/dt2| of the tool point, each [m/s^2], optional (a box: the
+    # norm may reach sqrt(3) times it; a per-axis bound is linear in (sdd, sd^2), a norm not)
+    tool_acceleration_max: float | None = None
 
     @classmethod
     def symmetric(
@@ -134,9 +151,10 @@ class Limits:
                 raise ValueError(
                     f"{source}: {what} needs {n} positive finite entries, got {v.tolist()}"
                 )
-        v = self.tool_speed_max
-        if v is not None and not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{source}: tool_speed_max must be positive and finite, got {v!r}")
+        for what in ("tool_speed_max", "tool_acceleration_max"):
+            v = getattr(self, what)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{source}: {what} must be positive and finite, got {v!r}")
         return self
 
     @property
@@ -189,6 +207,17 @@ class Limits:
     def with_tool_speed(self, speed: float | None) -> Limits:
         """The same limits plus |tool point velocity| <= speed [m/s] (None: without)."""
         return replace(self, tool_speed_max=None if speed is None else float(speed)).validated()
+
+    def with_tool_acceleration(self, acceleration: float | None) -> Limits:
+        """The same limits plus |tool point acceleration| <= acceleration [m/s^2] along each
+        axis of the base frame (None: without)."""
+        value = None if acceleration is None else float(acceleration)
+        return replace(self, tool_acceleration_max=value).validated()
+
+    @property
+    def has_tool_limits(self) -> bool:
+        """Any limit on the tool point's motion (it needs a path with a tool point)."""
+        return self.tool_speed_max is not None or self.tool_acceleration_max is not None
 
     def scale_jerk(self, factor: float) -> Limits:
         """Jerk limits multiplied by ``factor`` (the convergence study)."""

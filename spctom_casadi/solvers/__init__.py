@@ -28,11 +28,12 @@ def solve(method: str, dynamics, limits, **options):
     - ``ftm``: :func:`.ftm.method.solve_ftm`;
     - ``quintic``: :func:`.quintic.solve_quintic` when a ``duration`` or ``v_max``/``a_max``
       is given, else the fastest quintic within the limits, :func:`.quintic.stretch_to_limits`.
-    Tool-speed limits need a tool point (:attr:`PathDynamics.has_tool_point`).
+    Tool-speed and tool-acceleration limits need a tool point
+    (:attr:`PathDynamics.has_tool_point`).
     """
-    if limits.tool_speed_max is not None and not dynamics.has_tool_point:
+    if limits.has_tool_limits and not dynamics.has_tool_point:
         raise ValueError(
-            f"tool-speed limits on path {dynamics.path.name!r}: the path has no tool point "
+            f"tool limits on path {dynamics.path.name!r}: the path has no tool point "
             "(a joint path on a robot without forward kinematics)"
         )
     if method == "pctom":
