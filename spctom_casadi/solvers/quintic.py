@@ -153,10 +153,10 @@ def solve_quintic(
     return traj  # status LIMITS_VIOLATED, set by certified()
 
 
-def _worst_ratio(co, ds, dds, ddds, limits: Limits, duration: float) -> float:
-    """Worst ratio over every limit row of the exact quintic of duration t_q on ``co``."""
+def _worst_ratio(r2, r3, ds, dds, ddds, duration: float) -> float:
+    """Worst ratio over every limit row (``r2``, ``r3``: the rows on the samples) of the
+    exact quintic of duration t_q."""
     sd, sdd, sddd = ds / duration, dds / duration**2, ddds / duration**3
-    r2, r3 = constraints.second_order(co, limits), constraints.third_order(co, limits)
     worst = limit_ratio(constraints.second_order_values(r2, sd, sdd), r2.lo, r2.hi).max()
     if r3.names:
         v3 = constraints.third_order_values(r3, sd, sdd, sddd)
@@ -187,9 +187,11 @@ def stretch_to_limits(
     u = np.linspace(0.0, 1.0, samples)
     s, ds, dds, ddds = quintic_profile(u)
     co = dynamics.evaluate(s)
+    # the rows do not depend on t_q: built once (half of the bisection's time otherwise)
+    r2, r3 = constraints.second_order(co, limits), constraints.third_order(co, limits)
 
     def feasible(tq: float) -> bool:
-        return _worst_ratio(co, ds, dds, ddds, limits, tq) <= 1.0
+        return _worst_ratio(r2, r3, ds, dds, ddds, tq) <= 1.0
 
     lo, hi = _bracket(feasible)
     while hi - lo > rtol * hi:

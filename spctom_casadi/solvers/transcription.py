@@ -143,7 +143,11 @@ def coefficient_function(
     # velocity rows: P, R) go through the spline; the zeros stay constants, so the interval
     # expressions and their derivatives drop those terms (a 6-axis arm: 84 -> 42 outputs).
     live = np.flatnonzero(np.any(flat != 0.0, axis=0))
-    spline = ca.interpolant("K", "bspline", [grid], flat[:, live].ravel())  # output fastest
+    # the fit through the knots by QR: 2.4x faster to build than the default csparse
+    # (15 vs 37 ms for 30 outputs), the same coefficients to round-off (issue 13)
+    spline = ca.interpolant(
+        "K", "bspline", [grid], flat[:, live].ravel(), {"linear_solver": "qr"}
+    )  # output fastest
     v = ca.SX.zeros(flat.shape[1])
     # the spline is zero outside its grid: clamp s (between-node points may overshoot 1)
     v[live.tolist()] = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
