@@ -130,13 +130,55 @@ def elbow(args) -> None:
         f"{t_cc:.3f} s compiled ({it} it., T = {traj.motion_time:.5f} s), {t_vm:.3f} s VM",
         f"toppra {1e3 * t_top:.1f} ms: {t_cc / t_top:.0f}x (VM {t_vm / t_top:.0f}x)",
     )
+    profile(robot, path, limits, args.repeat)
     if args.mesh:
-        fine = solve_ipopt(dyn, limits, intervals=800, guess=traj, compile=False)
-        gap = traj.motion_time / fine.motion_time - 1
-        row("elbow mesh", f"T(N=200) / T(N=800) - 1 = {gap:.2e} (T800 = {fine.motion_time:.5f})")
+        mesh(dyn, limits, traj)
     row("smoothness dip", f"{100 * jerk_dip(traj):.1f} % of the limit (median, elbow default)")
     warm(dyn, limits, args)
     pctom_row("elbow PCTOM", dyn, torque, t_top, T_top, args.repeat)
+
+
+def profile(robot, path, limits, repeat: int) -> None:
+    """Where the default's time goes: each stage of ``solve_ipopt`` timed on its own (medians),
+    Ipopt's wall time split into the NLP functions and Ipopt's own (MUMPS included)."""
+    stages: dict[str, list[float]] = {}
+
+    def timed(name, fn, *args, **kwargs):
+        t0 = time.perf_counter()
+        out = fn(*args, **kwargs)
+        stages.setdefault(name, []).append(time.perf_counter() - t0)
+        return out
+
+    for _ in range(repeat):
+        dyn = timed("PathDynamics", sc.PathDynamics, robot, path)
+        guess = timed("quintic guess", stretch_to_limits, dyn, limits)
+        tr = timed("NLP build", Transcription, dyn, 200, limits=limits)
+        traj = timed("solve + certificate", tr.solve, limits, guess)
+        functions = sum(v for k, v in tr._stats.items() if k.startswith("t_wall_nlp"))
+        stages.setdefault("of which NLP functions", []).append(functions)
+        timed("dense certificate again", traj.certified)
+    it = traj.info.ipopt_iterations
+    parts = ", ".join(f"{k} {1e3 * statistics.median(v):.0f}" for k, v in stages.items())
+    row("elbow profile", f"ms: {parts} ({it} it., {traj.info.nlp_code})")
+
+
+def mesh(dyn, limits, traj, grids=(400, 800, 1600)) -> None:
+    """The default's motion time against finer equal-step grids (each warm from the last):
+    the observed order of convergence and the grid that would be within 0.1 % (VM)."""
+    times, start = {200: traj.motion_time}, traj
+    for N in grids:
+        start = solve_ipopt(dyn, limits, intervals=N, guess=start, compile=False)
+        times[N] = start.motion_time
+    t = [times[N] for N in (200, *grids)]
+    order = np.log2((t[-3] - t[-2]) / (t[-2] - t[-1]))
+    limit = t[-1] - (t[-2] - t[-1]) / (2**order - 1)  # Richardson: an estimate, not a plan
+    gaps = ", ".join(f"N={N}: {times[N] / limit - 1:+.2%}" for N in times)
+    need = 200 * (times[200] / limit - 1) ** (1 / order) / 1e-3 ** (1 / order)
+    row(
+        "elbow mesh",
+        f"T / T_inf - 1: {gaps} (observed order {order:.2f}, T_inf ~ {limit:.5f} by "
+        f"Richardson); within 0.1 % needs N ~ {need:.0f}",
+    )
 
 
 def warm(dyn, limits, args) -> None:

@@ -97,6 +97,20 @@ def test_the_key_follows_what_defines_the_code(problem):
     assert k != compiled.library_key("x", other)  # another path, same description
 
 
+def test_the_nlp_key_follows_the_path_data_not_only_its_name(cache, problem):
+    # The NLP's key hashes the coefficient data instead of the serialized interval Function
+    # (so that a cached library loads without building the CasADi graph): two paths of one
+    # name, robot and grid must still get two libraries, and the same path the same one.
+    robot, path, _, limits, _ = problem
+
+    def key(position) -> str:
+        dyn = sc.PathDynamics(robot, sc.Path("same", position), compile=False)
+        return Transcription(dyn, 20, limits=limits)._source.key
+
+    assert key(path.position) == key(path.position)
+    assert key(path.position) != key(lambda s: 0.99 * path.position(s))
+
+
 def test_bad_mode_is_refused(problem):
     _, _, dyn, limits, _ = problem
     with pytest.raises(ValueError, match="compile must be"):

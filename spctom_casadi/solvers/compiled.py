@@ -80,10 +80,12 @@ def compiler() -> str | None:
     return cc
 
 
-def library_key(description: str, function: ca.Function) -> str:
-    """A file-name-safe key: the readable description and a hash of everything else."""
+def library_key(description: str, function: ca.Function | str) -> str:
+    """A file-name-safe key: the readable description and a hash of everything else (the
+    Function, serialized, or a text that stands for it, e.g. a hash of its data)."""
+    code = function if isinstance(function, str) else function.serialize()
     digest = hashlib.sha256()
-    for part in (FORMAT, ca.__version__, " ".join(CFLAGS), description, function.serialize()):
+    for part in (FORMAT, ca.__version__, " ".join(CFLAGS), description, code):
         digest.update(part.encode())
         digest.update(b"\0")
     readable = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in description)
@@ -186,12 +188,13 @@ class NlpSource:
     CasADi expressions on the virtual machine (compiled now or in the background, per
     ``mode``).
 
-    ``nlp``: the nlpsol dict (x, p, f, g); ``description`` and ``key_function``: what defines
-    the generated code (see :func:`library_key`). Solvers with different Ipopt options (a
-    cold and a warm-start one) share the library.
+    ``nlp``: the nlpsol dict (x, p, f, g), or a callable that builds it (called only when no
+    library is cached); ``description`` and ``key_function``: what defines the generated code
+    (see :func:`library_key`). Solvers with different Ipopt options (a cold and a warm-start
+    one) share the library.
     """
 
-    def __init__(self, nlp: dict, description: str, key_function: ca.Function, mode) -> None:
+    def __init__(self, nlp, description: str, key_function: ca.Function | str, mode) -> None:
         check_mode(mode)
         self.nlp, self.library, self.key, self._mode = nlp, None, None, mode
         if mode is not False and not disabled():
@@ -204,6 +207,8 @@ class NlpSource:
             self.library = cached_library(self.key)  # e.g. a background compile has ended
         if self.library is not None:
             return ca.nlpsol(name, "ipopt", str(self.library), options), COMPILED
+        if callable(self.nlp):
+            self.nlp = self.nlp()
         solver = ca.nlpsol(name, "ipopt", self.nlp, options)
         mode, self._mode = self._mode, False  # one compile per NLP
         if mode is False or self.key is None or (mode == "auto" and not seen_before(self.key)):

@@ -131,11 +131,17 @@ def coefficient_function(
     """
     if kind not in ("spline", "exact"):
         raise ValueError(f"coefficients must be 'exact' or 'spline', got {kind!r}")
-    s = ca.SX.sym("s")
     if kind == "exact":
+        s = ca.SX.sym("s")
         co = SimpleNamespace(**dyn.function(s=s))
         K2, K3 = _row_matrices(co, limits, ca.horzcat)
         return ca.Function("K", [s], [K2, K3])
+    return spline_function(*coefficient_data(dyn, limits, knots))
+
+
+def coefficient_data(dyn: PathDynamics, limits: Limits, knots: int = 2001):
+    """The spline's data: the knots, the exact row coefficients on them (knots x outputs) of
+    the outputs that are not identically zero, their indices, and the row counts (r2, r3)."""
     grid = np.linspace(0.0, 1.0, knots)
     K2, K3 = _row_matrices(dyn.evaluate(grid), limits, lambda *c: np.stack(c, axis=2))
     flat = np.concatenate([K2.reshape(knots, -1), K3.reshape(knots, -1)], axis=1)
@@ -143,15 +149,20 @@ def coefficient_function(
     # velocity rows: P, R) go through the spline; the zeros stay constants, so the interval
     # expressions and their derivatives drop those terms (a 6-axis arm: 84 -> 42 outputs).
     live = np.flatnonzero(np.any(flat != 0.0, axis=0))
+    return grid, flat[:, live], live, (K2.shape[1], K3.shape[1])
+
+
+def spline_function(grid, values, live, rows) -> ca.Function:
+    """s -> (K2, K3) through the cubic B-spline of :func:`coefficient_data`'s values."""
     # the fit through the knots by QR: 2.4x faster to build than the default csparse
     # (15 vs 37 ms for 30 outputs), the same coefficients to round-off (issue 13)
     spline = ca.interpolant(
-        "K", "bspline", [grid], flat[:, live].ravel(), {"linear_solver": "qr"}
+        "K", "bspline", [grid], values.ravel(), {"linear_solver": "qr"}
     )  # output fastest
-    v = ca.SX.zeros(flat.shape[1])
+    (r2, r3), s = rows, ca.SX.sym("s")
+    v = ca.SX.zeros(4 * r2 + 6 * r3)
     # the spline is zero outside its grid: clamp s (between-node points may overshoot 1)
     v[live.tolist()] = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
-    r2, r3 = K2.shape[1], K3.shape[1]
     K2s = ca.reshape(v[: 4 * r2], 4, r2).T
     K3s = ca.reshape(v[4 * r2 :], 6, r3).T
     return ca.Function("K", [s], [K2s, K3s])
@@ -261,36 +272,62 @@ class Transcription:
         self.template = limits or _default_template(self.n)
         self.last_solution: np.ndarray | None = None  # the start of a solve without a guess
         self.kinds = _kinds(self.template)
-        K = coefficient_function(dynamics, self.template, coefficients)
-        r2, r3 = K.size_out(0)[0], K.size_out(1)[0]
-        self._r = (r2, r3)
-        interval = _interval_function(K, r2, r3, fractions)
-        self._build(interval, ipopt_options or {}, compile, coefficients)
+        self._fractions = fractions
+        if coefficients == "spline":
+            data = coefficient_data(dynamics, self.template)
+            self._r, self._coefficients = data[3], functools.partial(spline_function, *data)
+            key_code = _data_digest(data, fractions)
+        else:
+            K = coefficient_function(dynamics, self.template, coefficients)
+            self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
+            key_code = self._interval
+        self._build(ipopt_options or {}, compile, coefficients, key_code)
         self.build_seconds = time.perf_counter() - t0
 
-    def _build(self, interval: ca.Function, options: dict, compile, coefficients: str) -> None:
+    def _build(self, options: dict, compile, coefficients: str, key_code) -> None:
+        """The Ipopt solver: from the cached library if there is one (then the CasADi graph
+        of the NLP is never built: a third of the build time), else from the graph."""
+        N, (r2, r3) = self.N, self._r
+        self._ng = (4 * N - 1, N * r2 * (self.points - 1), N * r3 * self.points)
+        self._options = IPOPT_OPTIONS | options
+        description = self._code_description(options, coefficients)
+        self._source = NlpSource(lambda: self._graph[1], description, key_code, compile)
+        self.solver, self._cold_code = self._source.solver("spctom", self._options)
+        self._warm: tuple[ca.Function, str] | None = None
+        self._multipliers: tuple | None = None
+
+    @functools.cached_property
+    def _interval(self) -> ca.Function:
+        r2, r3 = self._r
+        return _interval_function(self._coefficients(), r2, r3, self._fractions)
+
+    @property
+    def symbols(self) -> NlpSymbols:
+        """The NLP's symbols (for derivative checks of the built problem)."""
+        return self._graph[0]
+
+    @property
+    def constraints(self) -> ca.Function:
+        """g(w, p): the constraint rows."""
+        w, p, g = self.symbols
+        return ca.Function("g", [w, p], [g])
+
+    @functools.cached_property
+    def _graph(self) -> tuple[NlpSymbols, dict]:
+        """The NLP's CasADi graph: its symbols and the nlpsol dict."""
         N, (r2, r3) = self.N, self._r
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 1)  # mid2, rng2, mid3, rng3, margin
         H, X, U = self.layout.split(w)
         cuts = np.cumsum([0, r2, r2, r3, r3])
         prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
-        defect, torque, jerk = interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
+        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
         scale = 1 / (1 - p[-1])  # the back-off: |normalized value| <= 1 - margin
         g = ca.vertcat(
             ca.vec(defect), ca.vec(H[1:] - H[:-1]), scale * ca.vec(torque), scale * ca.vec(jerk)
         )
-        self._ng = (3 * N + N - 1, torque.numel(), jerk.numel())
-        self.symbols = NlpSymbols(w, p, g)
-        self.constraints = ca.Function("g", [w, p], [g])
-        self._options = IPOPT_OPTIONS | options
-        nlp = {"x": w, "p": p, "f": ca.sum2(H), "g": g}
-        self._source = NlpSource(
-            nlp, self._code_description(options, coefficients), interval, compile
-        )
-        self.solver, self._cold_code = self._source.solver("spctom", self._options)
-        self._warm: tuple[ca.Function, str] | None = None
-        self._multipliers: tuple | None = None
+        assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
+        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
 
     def _code_description(self, options: dict, coefficients: str) -> str:
         """What defines the generated C besides the interval Function: the grid, the
@@ -434,6 +471,17 @@ class Transcription:
             "ipopt",
             info=info,
         )
+
+
+def _data_digest(data, fractions: np.ndarray) -> str:
+    """A hash of what defines the interval code besides this module's source (in the
+    description): the spline's knots, values and live outputs, the row counts and the check
+    points' fractions. As the serialized interval Function would, without building it."""
+    grid, values, live, rows = data
+    digest = hashlib.sha256(repr((rows, values.shape)).encode())
+    for array in (grid, values, live, fractions):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
 
 
 @functools.cache

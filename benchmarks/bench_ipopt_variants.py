@@ -1,0 +1,180 @@
+"""Issue 13, second round: what was tried to cut the default's Ipopt iterations and its mesh
+error, and did not win (benchmarks/bench_speed_results.md has the figures).
+
+    python benchmarks/bench_ipopt_variants.py [--cases parabolic:medium,circular:medium]
+
+Each variant solves the same NLP (elbow, N = 200, the default rows and check points) on the
+CasADi virtual machine (iteration counts do not depend on the code; times are only indicative)
+and prints T, Ipopt iterations, back-offs and the dense check's worst ratio:
+
+- initial guesses: the stretched quintic (default), the PCTOM, quintics of other durations;
+- Ipopt options: the mu strategy and oracle, no NLP scaling, smaller bound pushes;
+- scaled steps: h = h_ref * eta with h_ref = T_guess / N a parameter, also u in 1 / h_ref
+  units and the objective sum(eta) (the issue's "normalize h");
+- free steps: h_k free in [1/2, 2] x the mean step (a variable tied to T by one linear row)
+  instead of tied equal, to let the mesh concentrate where the limits switch;
+- ``check_points = 0`` (jerk rows at the interval ends only, torque at the start).
+
+The variants subclass :class:`Transcription` and reach into its private build: they are
+measurements, not alternatives to ship.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import casadi as ca
+import numpy as np
+
+import spctom_casadi as sc
+from spctom_casadi.solvers.compiled import NlpSource
+from spctom_casadi.solvers.quintic import quintic_trajectory
+from spctom_casadi.solvers.transcription import IPOPT_OPTIONS, Transcription, initial_guess
+
+
+class ScaledSteps(Transcription):
+    """h = h_ref * eta (h_ref = T_guess / N, a parameter); u = v / h_ref; minimize sum(eta)."""
+
+    def _build(self, options, compile, coefficients, key_code) -> None:
+        N, (r2, r3) = self.N, self._r
+        w = ca.MX.sym("w", self.layout.size)
+        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 2)  # ..., margin, h_ref
+        E, X, V = self.layout.split(w)
+        H, U = p[-1] * E, V / p[-1]
+        cuts = np.cumsum([0, r2, r2, r3, r3])
+        prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
+        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
+        scale = 1 / (1 - p[-2])
+        g = ca.vertcat(
+            ca.vec(defect), ca.vec(E[1:] - E[:-1]), scale * ca.vec(torque), scale * ca.vec(jerk)
+        )
+        self._ng = (4 * N - 1, torque.numel(), jerk.numel())
+        self._options = IPOPT_OPTIONS | options
+        self._source = NlpSource({"x": w, "p": p, "f": ca.sum2(E), "g": g}, "", "", False)
+        self.solver, self._cold_code = self._source.solver("scaled", self._options)
+        self._warm, self._multipliers = None, None
+
+    def parameters(self, limits, margin):
+        return np.r_[super().parameters(limits, margin), self.h_ref]
+
+    def initial_point(self, guess):
+        w, N = super().initial_point(guess), self.N
+        self.h_ref = guess.motion_time / N
+        w[:N] /= self.h_ref
+        w[N + 3 * (N + 1) :] *= self.h_ref
+        return w
+
+    def _bounds(self, t_max):
+        lbx, ubx, lbg, ubg = super()._bounds(t_max)
+        lbx[: self.N] /= self.h_ref
+        ubx[: self.N] /= self.h_ref
+        return lbx, ubx, lbg, ubg
+
+    def trajectory(self, w, limits, info):
+        w, N = w.copy(), self.N
+        w[:N] *= self.h_ref
+        w[N + 3 * (N + 1) :] /= self.h_ref
+        return super().trajectory(w, limits, info)
+
+
+class FreeSteps(Transcription):
+    """h_k free in [1/rho, rho] x hbar, hbar the mean step (N hbar = sum h, one linear row)."""
+
+    rho = 2.0
+
+    def _build(self, options, compile, coefficients, key_code) -> None:
+        N, (r2, r3) = self.N, self._r
+        w = ca.MX.sym("w", self.layout.size + 1)
+        hbar = w[-1]
+        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 1)
+        H, X, U = self.layout.split(w[:-1])
+        cuts = np.cumsum([0, r2, r2, r3, r3])
+        prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
+        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
+        scale = 1 / (1 - p[-1])
+        steps = ca.vec(H)
+        g = ca.vertcat(
+            ca.vec(defect),
+            ca.sum1(steps) - N * hbar,
+            steps - hbar / self.rho,
+            self.rho * hbar - steps,
+            scale * ca.vec(torque),
+            scale * ca.vec(jerk),
+        )
+        self._ng = (3 * N + 1, 2 * N, torque.numel(), jerk.numel())
+        self._options = IPOPT_OPTIONS | options
+        self._source = NlpSource({"x": w, "p": p, "f": N * hbar, "g": g}, "", "", False)
+        self.solver, self._cold_code = self._source.solver("free", self._options)
+        self._warm, self._multipliers = None, None
+
+    def _bounds(self, t_max):
+        nd, nr, nt, nj = self._ng
+        self._ng = (nd - 1, nt, nj)
+        lbx, ubx, _, _ = super()._bounds(t_max)
+        self._ng = (nd, nr, nt, nj)
+        lbx, ubx = np.r_[lbx, 1e-3 / self.N], np.r_[ubx, t_max / self.N]
+        lbg = np.r_[np.zeros(nd + nr), -np.ones(nt + nj)]
+        ubg = np.r_[np.zeros(nd), np.full(nr, np.inf), np.ones(nt + nj)]
+        return lbx, ubx, lbg, ubg
+
+    def initial_point(self, guess):
+        return np.r_[super().initial_point(guess), guess.motion_time / self.N]
+
+    def trajectory(self, w, limits, info):
+        return super().trajectory(w[:-1], limits, info)
+
+
+def variants(dyn, limits):
+    """(name, Transcription class, its keyword arguments, guess) of every variant."""
+    quintic = initial_guess(dyn, limits, "quintic")
+    pctom = initial_guess(dyn, limits, "pctom")
+    yield "default (stretched quintic guess)", Transcription, {}, quintic
+    yield "PCTOM guess", Transcription, {}, pctom
+    for factor in (0.7, 0.5):
+        guess = quintic_trajectory(dyn, limits, factor * quintic.motion_time)
+        yield f"quintic of {factor} x the stretched one's T", Transcription, {}, guess
+    guess = quintic_trajectory(dyn, limits, 1.2 * pctom.motion_time)
+    yield "quintic of 1.2 x the PCTOM's T", Transcription, {}, guess
+    for opts in (
+        {"ipopt.mu_strategy": "monotone"},
+        {"ipopt.mu_oracle": "loqo"},
+        {"ipopt.nlp_scaling_method": "none"},
+        {"ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6},
+    ):
+        yield f"Ipopt {opts}", Transcription, {"ipopt_options": opts}, quintic
+    yield "scaled steps (h, u, objective)", ScaledSteps, {}, quintic
+    yield "free steps in [1/2, 2] x mean", FreeSteps, {}, quintic
+    yield "check_points = 0", Transcription, {"check_points": 0}, quintic
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="parabolic:medium,circular:medium,line:low")
+    ap.add_argument("--intervals", type=int, default=200)
+    args = ap.parse_args()
+    robot = sc.load_robot("elbow")
+    for case in args.cases.split(","):
+        path_name, limit_name = case.split(":")
+        dyn = sc.PathDynamics(robot, sc.load_path(path_name), compile=False)
+        limits = sc.load_limits("elbow", limit_name)
+        print(f"\nelbow {path_name} {limit_name}, N = {args.intervals} (virtual machine)")
+        for name, cls, kwargs, guess in variants(dyn, limits):
+            tr = cls(dyn, args.intervals, limits=limits, compile=False, **kwargs)
+            t0 = time.perf_counter()
+            try:
+                traj = tr.solve(limits, guess)
+            except sc.PlanningError as err:
+                print(f"  {name:45s} {err.status.value}: {err}")
+                continue
+            info = traj.info
+            print(
+                f"  {name:45s} T = {traj.motion_time:.8f}  {info.ipopt_iterations:4d} it. "
+                f"{info.backoffs} back-off  worst {traj.check_result.worst:.5f}  "
+                f"{time.perf_counter() - t0:6.2f} s",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
