@@ -13,9 +13,10 @@ is also given on the CasADi virtual machine (``SPCTOM_NO_COMPILE=1``'s figure).
 Cases: the elbow on the parabolic path with medium limits (the `spctom solve` default);
 example-robot-data's UR5 (tip ``tool0``) and Panda (7 arm joints, tip ``panda_hand_tcp``) on
 issue 13's waypoint paths (``waypoint_path``, quintic), torque limits from the URDF efforts,
-torque rate 10 x effort per second, URDF velocity limits. The Panda's spline leaves the joint
-position limits of joints 5 and 6 between waypoints; position limits are not checked by this
-version, so nothing is switched off for it.
+torque rate 10 x effort per second, URDF velocity limits. The waypoint splines leave the joint
+position limits between waypoints (UR5 elbow by 0.009 rad, Panda joints 5 and 6 by up to 0.41
+rad): to keep the issue's waypoints, the position-limit check is switched off explicitly
+(``check_position_limits=False``).
 """
 
 from __future__ import annotations
@@ -252,10 +253,14 @@ def arm(name: str, root: FsPath, args) -> None:
     urdf = root / rel
     robot = load_urdf(urdf, tip_link=tip)
     path = waypoint_path(name.lower(), np.array(waypoints))
-    sc.PathDynamics(robot, path, compile=True)  # warm-up: the compiled coefficients
-    t_dyn, dyn = median(lambda: sc.PathDynamics(robot, path), args.arm_repeat)
-    t_vm, _ = median(lambda: sc.PathDynamics(robot, path, compile=False), 1)
-    torque = robot.limits  # URDF efforts and velocities
+    # issue 13's waypoint splines leave the joint position limits between waypoints (UR5
+    # elbow by 0.009 rad, Panda joints 5-6 by up to 0.41 rad): the same waypoints as the
+    # issue's baseline, so the position-limit check is switched off explicitly
+    free = {"check_position_limits": False}
+    sc.PathDynamics(robot, path, compile=True, **free)  # warm-up: the compiled coefficients
+    t_dyn, dyn = median(lambda: sc.PathDynamics(robot, path, **free), args.arm_repeat)
+    t_vm, _ = median(lambda: sc.PathDynamics(robot, path, compile=False, **free), 1)
+    torque = robot.limits.planning_limits()  # URDF efforts and velocities
     smooth = sc.Limits(
         torque.torque_min,
         torque.torque_max,
