@@ -99,16 +99,21 @@ def row(case: str, new: str, toppra: str = "") -> None:
     print(f"  {case}: {new} | {toppra}", flush=True)
 
 
-def jerk_dip(traj) -> float:
-    """Median, over the (interval, joint) pairs whose torque rate is on its limit at both ends
-    of the interval, of the dip inside (1 - min ratio on 32 points an interval): the comb."""
+def jerk_dip(traj) -> tuple[float, float]:
+    """The comb: the dip of the torque rate inside an interval (1 - min ratio on 32 points an
+    interval), median over the (interval, joint) pairs on their limit at both ends of the
+    interval, and over those that reach it anywhere in the interval (one end only: a rate
+    that runs linearly away from its limit, the mesh's first-order loss)."""
     d, lim, m = traj.dense(32), traj.limits, 33
     v = d.torque_rate
     ratio = np.abs(2 * v - (lim.jerk_max + lim.jerk_min)) / (lim.jerk_max - lim.jerk_min)
     ratio = ratio.reshape(-1, m, traj.dynamics.n)  # (interval, point, joint)
-    on = (ratio[:, 0] >= 0.999) & (ratio[:, -1] >= 0.999)
+    both = (ratio[:, 0] >= 0.999) & (ratio[:, -1] >= 0.999)
+    anywhere = ratio.max(axis=1) >= 0.999
     dips = 1 - ratio.min(axis=1)
-    return float(np.median(dips[on])) if on.any() else float("nan")
+    return tuple(
+        float(np.median(dips[on])) if on.any() else float("nan") for on in (both, anywhere)
+    )
 
 
 def elbow(args) -> None:
@@ -134,7 +139,12 @@ def elbow(args) -> None:
     profile(robot, path, limits, args.repeat)
     if args.mesh:
         mesh(dyn, limits, traj)
-    row("smoothness dip", f"{100 * jerk_dip(traj):.1f} % of the limit (median, elbow default)")
+    both, anywhere = jerk_dip(traj)
+    row(
+        "smoothness dip",
+        f"{100 * both:.1f} % of the limit (median, elbow default, on the limit at both ends); "
+        f"{100 * anywhere:.1f} % where it reaches the limit anywhere in the interval",
+    )
     warm(dyn, limits, args)
     pctom_row("elbow PCTOM", dyn, torque, t_top, T_top, args.repeat)
 
