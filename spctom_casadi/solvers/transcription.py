@@ -286,7 +286,7 @@ class Transcription:
 
     def _build(self, options: dict, compile, coefficients: str, key_code) -> None:
         """The Ipopt solver: from the cached library if there is one (then the CasADi graph
-        of the NLP is never built: a third of the build time), else from the graph."""
+        of the NLP is never built: 26 -> 4 ms on the elbow), else from the graph."""
         N, (r2, r3) = self.N, self._r
         self._ng = (4 * N - 1, N * r2 * (self.points - 1), N * r3 * self.points)
         self._options = IPOPT_OPTIONS | options
