@@ -13,9 +13,10 @@ is also given on the CasADi virtual machine (``SPCTOM_NO_COMPILE=1``'s figure).
 Cases: the elbow on the parabolic path with medium limits (the `spctom solve` default);
 example-robot-data's UR5 (tip ``tool0``) and Panda (7 arm joints, tip ``panda_hand_tcp``) on
 issue 13's waypoint paths (``waypoint_path``, quintic), torque limits from the URDF efforts,
-torque rate 10 x effort per second, URDF velocity limits. The Panda's spline leaves the joint
-position limits of joints 5 and 6 between waypoints; position limits are not checked by this
-version, so nothing is switched off for it.
+torque rate 10 x effort per second, URDF velocity limits. The waypoint splines leave the joint
+position limits between waypoints (UR5 elbow by 0.009 rad, Panda joints 5 and 6 by up to 0.41
+rad): to keep the issue's waypoints, the position-limit check is switched off explicitly
+(``check_position_limits=False``).
 """
 
 from __future__ import annotations
@@ -98,16 +99,21 @@ def row(case: str, new: str, toppra: str = "") -> None:
     print(f"  {case}: {new} | {toppra}", flush=True)
 
 
-def jerk_dip(traj) -> float:
-    """Median, over the (interval, joint) pairs whose torque rate is on its limit at both ends
-    of the interval, of the dip inside (1 - min ratio on 32 points an interval): the comb."""
+def jerk_dip(traj) -> tuple[float, float]:
+    """The comb: the dip of the torque rate inside an interval (1 - min ratio on 32 points an
+    interval), median over the (interval, joint) pairs on their limit at both ends of the
+    interval, and over those that reach it anywhere in the interval (one end only: a rate
+    that runs linearly away from its limit, the mesh's first-order loss)."""
     d, lim, m = traj.dense(32), traj.limits, 33
     v = d.torque_rate
     ratio = np.abs(2 * v - (lim.jerk_max + lim.jerk_min)) / (lim.jerk_max - lim.jerk_min)
     ratio = ratio.reshape(-1, m, traj.dynamics.n)  # (interval, point, joint)
-    on = (ratio[:, 0] >= 0.999) & (ratio[:, -1] >= 0.999)
+    both = (ratio[:, 0] >= 0.999) & (ratio[:, -1] >= 0.999)
+    anywhere = ratio.max(axis=1) >= 0.999
     dips = 1 - ratio.min(axis=1)
-    return float(np.median(dips[on])) if on.any() else float("nan")
+    return tuple(
+        float(np.median(dips[on])) if on.any() else float("nan") for on in (both, anywhere)
+    )
 
 
 def elbow(args) -> None:
@@ -130,13 +136,60 @@ def elbow(args) -> None:
         f"{t_cc:.3f} s compiled ({it} it., T = {traj.motion_time:.5f} s), {t_vm:.3f} s VM",
         f"toppra {1e3 * t_top:.1f} ms: {t_cc / t_top:.0f}x (VM {t_vm / t_top:.0f}x)",
     )
+    profile(robot, path, limits, args.repeat)
     if args.mesh:
-        fine = solve_ipopt(dyn, limits, intervals=800, guess=traj, compile=False)
-        gap = traj.motion_time / fine.motion_time - 1
-        row("elbow mesh", f"T(N=200) / T(N=800) - 1 = {gap:.2e} (T800 = {fine.motion_time:.5f})")
-    row("smoothness dip", f"{100 * jerk_dip(traj):.1f} % of the limit (median, elbow default)")
+        mesh(dyn, limits, traj)
+    both, anywhere = jerk_dip(traj)
+    row(
+        "smoothness dip",
+        f"{100 * both:.1f} % of the limit (median, elbow default, on the limit at both ends); "
+        f"{100 * anywhere:.1f} % where it reaches the limit anywhere in the interval",
+    )
     warm(dyn, limits, args)
     pctom_row("elbow PCTOM", dyn, torque, t_top, T_top, args.repeat)
+
+
+def profile(robot, path, limits, repeat: int) -> None:
+    """Where the default's time goes: each stage of ``solve_ipopt`` timed on its own (medians),
+    Ipopt's wall time split into the NLP functions and Ipopt's own (MUMPS included)."""
+    stages: dict[str, list[float]] = {}
+
+    def timed(name, fn, *args, **kwargs):
+        t0 = time.perf_counter()
+        out = fn(*args, **kwargs)
+        stages.setdefault(name, []).append(time.perf_counter() - t0)
+        return out
+
+    for _ in range(repeat):
+        dyn = timed("PathDynamics", sc.PathDynamics, robot, path)
+        guess = timed("quintic guess", stretch_to_limits, dyn, limits)
+        tr = timed("NLP build", Transcription, dyn, 200, limits=limits)
+        traj = timed("solve + certificate", tr.solve, limits, guess)
+        functions = sum(v for k, v in tr._stats.items() if k.startswith("t_wall_nlp"))
+        stages.setdefault("of which NLP functions", []).append(functions)
+        timed("dense certificate again", traj.certified)
+    it = traj.info.ipopt_iterations
+    parts = ", ".join(f"{k} {1e3 * statistics.median(v):.0f}" for k, v in stages.items())
+    row("elbow profile", f"ms: {parts} ({it} it., {traj.info.nlp_code})")
+
+
+def mesh(dyn, limits, traj, grids=(400, 800, 1600)) -> None:
+    """The default's motion time against finer equal-step grids (each warm from the last):
+    the observed order of convergence and the grid that would be within 0.1 % (VM)."""
+    times, start = {200: traj.motion_time}, traj
+    for N in grids:
+        start = solve_ipopt(dyn, limits, intervals=N, guess=start, compile=False)
+        times[N] = start.motion_time
+    t = [times[N] for N in (200, *grids)]
+    order = np.log2((t[-3] - t[-2]) / (t[-2] - t[-1]))
+    limit = t[-1] - (t[-2] - t[-1]) / (2**order - 1)  # Richardson: an estimate, not a plan
+    gaps = ", ".join(f"N={N}: {times[N] / limit - 1:+.2%}" for N in times)
+    need = 200 * (times[200] / limit - 1) ** (1 / order) / 1e-3 ** (1 / order)
+    row(
+        "elbow mesh",
+        f"T / T_inf - 1: {gaps} (observed order {order:.2f}, T_inf ~ {limit:.5f} by "
+        f"Richardson); within 0.1 % needs N ~ {need:.0f}",
+    )
 
 
 def warm(dyn, limits, args) -> None:
@@ -210,10 +263,14 @@ def arm(name: str, root: FsPath, args) -> None:
     urdf = root / rel
     robot = load_urdf(urdf, tip_link=tip)
     path = waypoint_path(name.lower(), np.array(waypoints))
-    sc.PathDynamics(robot, path, compile=True)  # warm-up: the compiled coefficients
-    t_dyn, dyn = median(lambda: sc.PathDynamics(robot, path), args.arm_repeat)
-    t_vm, _ = median(lambda: sc.PathDynamics(robot, path, compile=False), 1)
-    torque = robot.limits  # URDF efforts and velocities
+    # issue 13's waypoint splines leave the joint position limits between waypoints (UR5
+    # elbow by 0.009 rad, Panda joints 5-6 by up to 0.41 rad): the same waypoints as the
+    # issue's baseline, so the position-limit check is switched off explicitly
+    free = {"check_position_limits": False}
+    sc.PathDynamics(robot, path, compile=True, **free)  # warm-up: the compiled coefficients
+    t_dyn, dyn = median(lambda: sc.PathDynamics(robot, path, **free), args.arm_repeat)
+    t_vm, _ = median(lambda: sc.PathDynamics(robot, path, compile=False, **free), 1)
+    torque = robot.limits.planning_limits()  # URDF efforts and velocities
     smooth = sc.Limits(
         torque.torque_min,
         torque.torque_max,
