@@ -38,9 +38,14 @@ def weld(ur5):
     return sc.PathDynamics(ur5, pose_ik_path(ur5, path, Q0))
 
 
-def _measured_speed(ur5, traj, rate=5000.0):
+def _tool_points(ur5, traj, rate: float) -> np.ndarray:
+    """The tool point by forward kinematics of the joint motion resampled at ``rate``."""
     q = traj.resample(rate).q
-    p = np.array([(np.asarray(ur5.pose(qi)) @ OFFSET)[:3, 3] for qi in q])
+    return np.array([(np.asarray(ur5.pose(qi)) @ OFFSET)[:3, 3] for qi in q])
+
+
+def _measured_speed(ur5, traj, rate=5000.0):
+    p = _tool_points(ur5, traj, rate)
     return np.linalg.norm(np.gradient(p, 1.0 / rate, axis=0), axis=1)
 
 
@@ -82,8 +87,7 @@ ACCELERATION = 1.0  # [m/s^2] per axis: well below what the torque limits allow 
 
 def _measured_acceleration(ur5, traj, rate=5000.0):
     """The tool point's acceleration per axis, second central differences of FK in time."""
-    q = traj.resample(rate).q
-    p = np.array([(np.asarray(ur5.pose(qi)) @ OFFSET)[:3, 3] for qi in q])
+    p = _tool_points(ur5, traj, rate)
     return (p[2:] - 2 * p[1:-1] + p[:-2]) * rate**2
 
 
