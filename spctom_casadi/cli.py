@@ -71,6 +71,7 @@ INTERVALS = _number(int, 4, 5_000)
 POINTS = _number(int, 2, 100_000)
 RATE = _number(float, 1.0, 1e5, " Hz")
 REFINE = _number(float, 1e-9, 0.5, " (relative change of T)")
+DURATION = _number(float, 1e-6, 1e6, " s")
 
 
 def _progress(message: str) -> None:
@@ -429,16 +430,16 @@ def parser() -> argparse.ArgumentParser:
             required=name == "acceleration",
             help=f"|joint {name}| limit [{unit}]: one value, or one per joint (a,b,c,...)",
         )
-    p.add_argument("--duration", type=float, help="a fixed motion time [s] (>= the optimum)")
+    p.add_argument("--duration", type=DURATION, help="a fixed motion time [s] (>= the optimum)")
     p.add_argument(
         "--method",
         choices=("ipopt", "pctom"),
         help="default: ipopt with --jerk (smooth), pctom without (bang-bang acceleration)",
     )
-    p.add_argument("--intervals", type=int, default=200, help="Ipopt grid size N")
+    p.add_argument("--intervals", type=INTERVALS, default=200, help="Ipopt grid size N")
     p.add_argument("--json", help="write the JSON report")
     p.add_argument("--csv", help="write the trajectory (t, s, ..., q, qd, qdd, qddd) to CSV")
-    p.add_argument("--rate", type=float, help="CSV sample rate [Hz]")
+    p.add_argument("--rate", type=RATE, help="CSV sample rate [Hz]")
     p.add_argument("--plot", help="write the summary figure (PNG)")
     p = add(
         "study",

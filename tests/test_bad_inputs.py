@@ -503,6 +503,19 @@ OPTION_CASES = [
     for value in values
 ]
 
+# retime's numbers go through the same bounded types (the options are refused before the
+# waypoints file is read, so it need not exist)
+RETIME = ["retime", "waypoints.csv", "--acceleration", "5"]
+OPTION_CASES += [
+    option_case(f"retime{opt}-{value}", [*RETIME, opt, value], opt)
+    for opt, values in (
+        ("--rate", ("0", "inf", "nan", "1e9")),
+        ("--intervals", ("0", "10000000")),
+        ("--duration", ("0", "-1", "nan", "inf")),
+    )
+    for value in values
+]
+
 PROC = "/proc/spctom-no-such-folder"  # not creatable, even by root
 OUTPUT_CASES = [
     Case(
