@@ -44,6 +44,15 @@ def _tool_points(ur5, traj, rate: float) -> np.ndarray:
     return np.array([(np.asarray(ur5.pose(qi)) @ OFFSET)[:3, 3] for qi in q])
 
 
+def _plan(ur5, weld, method: str, tool_limit):
+    """The weld line planned within the URDF's efforts, torque rates of 10 x effort per
+    second, and ``tool_limit`` applied to those limits."""
+    torque = ur5.limits.effort
+    limits = tool_limit(sc.Limits.symmetric(torque, 10 * torque))
+    options = {"intervals": 100} if method == "ipopt" else {}
+    return solvers.solve(method, weld, limits, **options)
+
+
 def _measured_speed(ur5, traj, rate=5000.0):
     p = _tool_points(ur5, traj, rate)
     return np.linalg.norm(np.gradient(p, 1.0 / rate, axis=0), axis=1)
@@ -51,10 +60,7 @@ def _measured_speed(ur5, traj, rate=5000.0):
 
 @pytest.mark.parametrize("method", ["pctom", "ipopt"])
 def test_planned_tool_speed_within_the_limit(ur5, weld, method):
-    torque = ur5.limits.effort
-    limits = sc.Limits.symmetric(torque, 10 * torque).with_tool_speed(SPEED)
-    options = {"intervals": 100} if method == "ipopt" else {}
-    traj = solvers.solve(method, weld, limits, **options)
+    traj = _plan(ur5, weld, method, lambda lim: lim.with_tool_speed(SPEED))
     speed = _measured_speed(ur5, traj)
     # the certificate's 0.1 %, plus the central differences' O(dt^2) error (dt = 0.2 ms: 1e-6)
     assert speed.max() <= SPEED * 1.001 + 1e-5
@@ -93,10 +99,7 @@ def _measured_acceleration(ur5, traj, rate=5000.0):
 
 @pytest.mark.parametrize("method", ["pctom", "ipopt"])
 def test_planned_tool_acceleration_within_the_limit(ur5, weld, method):
-    torque = ur5.limits.effort
-    limits = sc.Limits.symmetric(torque, 10 * torque).with_tool_acceleration(ACCELERATION)
-    options = {"intervals": 100} if method == "ipopt" else {}
-    traj = solvers.solve(method, weld, limits, **options)
+    traj = _plan(ur5, weld, method, lambda lim: lim.with_tool_acceleration(ACCELERATION))
     worst = np.abs(_measured_acceleration(ur5, traj)).max()
     # the certificate's 0.1 %; a second difference over 2 steps of 0.2 ms is a mean of the
     # acceleration over them, so it never exceeds the worst value (round-off: 1e-16 m / dt^2
