@@ -151,7 +151,7 @@ class Problem:
 def _text(kind: str, name_or_path: str) -> str:
     if FsPath(name_or_path).suffix == ".urdf":
         return FsPath(name_or_path).read_text()
-    return files._locate(kind, name_or_path).read_text()  # the loaders' own lookup
+    return files.model_file(kind, name_or_path).read_text()  # the loaders' own lookup
 
 
 @dataclass
