@@ -1,5 +1,6 @@
-"""Forward kinematics from a Denavit-Hartenberg table, and the closed-form inverse
-kinematics of the "elbow" arm class (a base yaw joint, then two parallel pitch joints).
+"""Forward kinematics from a Denavit-Hartenberg table (and the rotation about a joint axis
+that URDF chains use), and the closed-form inverse kinematics of the "elbow" arm class (a
+base yaw joint, then two parallel pitch joints).
 
 Both robots of the thesis are of this class: the elbow manipulator of Appendix B.1 and the
 SCORBOT ER VII of Table 4.8. Their inverse kinematics has one square root whose radicand
@@ -47,6 +48,25 @@ def dh_forward(q, rows: Sequence[DHRow]):
     for i, row in enumerate(rows):
         T = T @ dh_transform(q[i], row)
     return T[:3, 3]
+
+
+def _skew(a: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def axis_rotation(a: np.ndarray, angle: ca.SX) -> ca.SX:
+    """Rotation by ``angle`` about the unit axis a: a a^T + (I - a a^T) cos + [a]x sin.
+
+    Entry by entry, so a coordinate axis gives the plain 2x2 rotation (SX drops 0 * x).
+    """
+    c, s = ca.cos(angle), ca.sin(angle)
+    A, K = np.outer(a, a), _skew(a)
+    return ca.vertcat(
+        *[
+            ca.horzcat(*[A[i, j] + (float(i == j) - A[i, j]) * c + K[i, j] * s for j in range(3)])
+            for i in range(3)
+        ]
+    )
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,11 @@ class Robot:
     closed form; :meth:`inverse_kinematics` uses whichever is given. ``limits``: what the
     model says of its joints' effort, velocity and position limits
     (:class:`~spctom_casadi.model.joint_limits.JointLimits`; a URDF's ``<limit>`` tags).
+    ``rnea(q, qd, qdd, with_gravity)``, when given, is a second route to the torques of (B-1)
+    (``M qdd + C(qd, qd)``, plus ``G`` with gravity) whose expression grows as O(n), e.g.
+    the recursive Newton-Euler of a URDF chain (:mod:`spctom_casadi.model.rnea`);
+    :class:`~spctom_casadi.problem.dynamics.PathDynamics` then forms the path coefficients
+    with it. M, the Christoffel symbols and G stay the model's definition.
     """
 
     name: str
@@ -62,6 +67,7 @@ class Robot:
     fk_pose: Callable[[Expr], Expr] | None = None
     description: str = ""
     source: str = "<python>"
+    rnea: Callable[[Expr, Expr, Expr, bool], Expr] | None = None
     q: Expr = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -91,6 +97,17 @@ class Robot:
                 f"{self.limits.n}"
             )
         self.G_fun = ca.Function("G", [self.q], [self._G])
+        self.rnea_fun = None if self.rnea is None else self._rnea_function()
+
+    def _rnea_function(self) -> ca.Function:
+        """(q, qd, qdd) -> (M qdd + C(qd, qd), G) by the recursive route, built once: called
+        on a path's SX expressions it is copied in by CasADi, not re-traced in Python."""
+        qd, qdd, zero = ca.SX.sym("qd", self.n), ca.SX.sym("qdd", self.n), ca.SX.zeros(self.n)
+        motion = ca.SX(self.rnea(self.q, qd, qdd, False))
+        gravity = ca.SX(self.rnea(self.q, zero, zero, True))
+        return ca.Function(
+            "rnea", [self.q, qd, qdd], [motion, gravity], ["q", "qd", "qdd"], ["tau", "G"]
+        )
 
     def M(self, q):
         """Mass matrix at q (numeric or symbolic)."""

@@ -53,6 +53,8 @@ import numpy as np
 
 from spctom_casadi.errors import ModelFileError
 from spctom_casadi.model.joint_limits import JointLimits
+from spctom_casadi.model.kinematics import axis_rotation
+from spctom_casadi.model.rnea import rnea
 from spctom_casadi.model.robot import Robot
 from spctom_casadi.problem.limits import Limits
 
@@ -387,25 +389,6 @@ def parse_urdf(
     return Chain(src, name, base_link, tip, chain, frames[tip][1])
 
 
-def _skew(a: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-
-
-def _axis_rotation(a: np.ndarray, angle: ca.SX) -> ca.SX:
-    """Rotation by ``angle`` about the unit axis a: a a^T + (I - a a^T) cos + [a]x sin.
-
-    Entry by entry, so a coordinate axis gives the plain 2x2 rotation (SX drops 0 * x).
-    """
-    c, s = ca.cos(angle), ca.sin(angle)
-    A, K = np.outer(a, a), _skew(a)
-    return ca.vertcat(
-        *[
-            ca.horzcat(*[A[i, j] + (float(i == j) - A[i, j]) * c + K[i, j] * s for j in range(3)])
-            for i in range(3)
-        ]
-    )
-
-
 def chain_kinematics(chain: Chain, q: ca.SX):
     """Per moving joint k: (R_k, p_k) of its child frame and its world axis z_k, in SX."""
     R, p, out = ca.SX.eye(3), ca.SX.zeros(3), []
@@ -416,7 +399,7 @@ def chain_kinematics(chain: Chain, q: ca.SX):
         if j.kind == "prismatic":
             p = p + z * q[k]
         else:
-            R = ca.mtimes(R, _axis_rotation(j.axis, q[k]))
+            R = ca.mtimes(R, axis_rotation(j.axis, q[k]))
         out.append((R, p, z))
     return out
 
@@ -502,7 +485,8 @@ def load_urdf(
 
     The robot carries ``robot.limits``, the joints' effort, velocity and position limits
     (:func:`joint_limits`); ``robot.limits.planning_limits()`` gives the torque and velocity
-    limits to plan with. ``fk`` is the tip link's origin, ``fk_pose`` its frame.
+    limits to plan with. ``fk`` is the tip link's origin, ``fk_pose`` its frame; ``rnea`` the
+    chain's recursive Newton-Euler inverse dynamics (:mod:`spctom_casadi.model.rnea`).
     """
     chain = parse_urdf(path, base_link, tip_link)
     q = ca.SX.sym("q", len(chain.joints))
@@ -521,4 +505,5 @@ def load_urdf(
         limits=joint_limits(chain),
         description=f"URDF chain {chain.base} -> {chain.tip}",
         source=chain.source,
+        rnea=lambda q, qd, qdd, with_gravity=True: rnea(chain, q, qd, qdd, gravity, with_gravity),
     )

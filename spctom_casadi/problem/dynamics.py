@@ -178,19 +178,47 @@ class PathDynamics:
         return ca.vec(self.robot.inverse_kinematics(r, self.branch, root))
 
     def _expressions(self, q: ca.SX) -> list[ca.SX]:
-        s, rob = self.s, self.robot
+        s, n = self.s, self.n
         dq = ca.jacobian(q, s)
         ddq = ca.jacobian(dq, s)
         dddq = ca.jacobian(ddq, s)
+        A, B, G = self._torque_terms(q, dq, ddq)
+        # the total s-derivatives, in one forward sweep along s for all three
+        dA, dB, dG = ca.vertsplit(ca.jacobian(ca.vertcat(A, B, G), s), [0, n, 2 * n, 3 * n])
+        fc, fv = self._friction()
+        return [
+            q,
+            dq,
+            ddq,
+            dddq,
+            A,
+            B,
+            G,
+            A,
+            dA + 2 * B,
+            dB,
+            dG,
+            fc * ca.sign(dq),
+            fv * dq,
+            fv * ddq,
+        ]
+
+    def _torque_terms(self, q: ca.SX, dq: ca.SX, ddq: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """A = M q', B = M q'' + C(q', q'), Cg = G (2.39-2.41).
+
+        By the robot's recursive inverse dynamics when it has one (a URDF chain's Newton-Euler,
+        O(n): A = ID(q, 0, q'), B = ID(q, q', q'') without gravity, G = ID(q, 0, 0)), else from
+        M, the Christoffel symbols and G, the model's definition (the TOML robots: a few
+        closed-form entries, cheaper than any recursion).
+        """
+        rob = self.robot
+        if rob.rnea_fun is not None:
+            A, _ = rob.rnea_fun.call([q, ca.SX.zeros(self.n), dq])
+            B, G = rob.rnea_fun.call([q, dq, ddq])
+            return A, B, G
         M = ca.substitute(rob.M_fun(rob.q), rob.q, q)
         G = ca.substitute(rob.G_fun(rob.q), rob.q, q)
-        A = ca.mtimes(M, dq)
-        B = ca.mtimes(M, ddq) + rob.coriolis(q, dq, dq)
-        b = ca.jacobian(A, s) + 2 * B
-        c = ca.jacobian(B, s)
-        d = ca.jacobian(G, s)
-        fc, fv = self._friction()
-        return [q, dq, ddq, dddq, A, B, G, A, b, c, d, fc * ca.sign(dq), fv * dq, fv * ddq]
+        return ca.mtimes(M, dq), ca.mtimes(M, ddq) + rob.coriolis(q, dq, dq), G
 
     def _tool_velocity(self) -> ca.SX:
         """dr/ds of the tool point (the tool-speed rows): the Cartesian path's r(s), a joint
