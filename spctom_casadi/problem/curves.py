@@ -59,10 +59,14 @@ def rows_z(P, Q, R, lo, hi, p_tol: float = P_TOL):
     k = Q / Ps
     l0 = np.where(Ps > 0, (lo - R) / Ps, (hi - R) / Ps)
     h0 = np.where(Ps > 0, (hi - R) / Ps, (lo - R) / Ps)
-    # pair (i, j): l_i(z) <= h_j(z)  <=>  (k_j - k_i) z <= h0_j - l0_i
-    g = k[:, None, :] - k[:, :, None]
-    r = h0[:, None, :] - l0[:, :, None]
-    both = ~(zero[:, :, None] | zero[:, None, :])
+    # pair (i, j): l_i(z) <= h_j(z)  <=>  (k_j - k_i) z <= h0_j - l0_i; only rows that bound
+    # w somewhere are paired (a joint velocity row, P = 0 throughout, never is): the pairs are
+    # the cost, O(rows^2) per point
+    paired = ~np.all(zero, axis=0)
+    kp, l0p, h0p, zp = k[:, paired], l0[:, paired], h0[:, paired], zero[:, paired]
+    g = kp[:, None, :] - kp[:, :, None]
+    r = h0p[:, None, :] - l0p[:, :, None]
+    both = ~(zp[:, :, None] | zp[:, None, :])
     g, r = g.reshape(m, -1), r.reshape(m, -1)
     both = both.reshape(m, -1)
     # rows with P = 0: lo <= Q z + R <= hi, i.e. g z <= r for g = Q, r = hi - R and g = -Q, ...

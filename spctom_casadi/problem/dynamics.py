@@ -31,6 +31,7 @@ from spctom_casadi.model.robot import Robot
 from spctom_casadi.solvers.compiled import compiled_function
 
 MEMO_GRIDS = 4  # grids remembered by PathDynamics.evaluate
+CHUNK = 1024  # points per mapped call of PathDynamics.evaluate (a power of two)
 FIELDS = ("q", "dq", "ddq", "dddq", "A", "B", "Cg", "a", "b", "c", "d", "Fc", "Fv", "dFv")
 
 
@@ -297,22 +298,39 @@ class PathDynamics:
 
     def _evaluate(self, s_grid: np.ndarray) -> Coefficients:
         N = s_grid.size
-        if N not in self._mapped:
-            self._mapped[N] = self._numeric.map(N)
-        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
-        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
         width = len(FIELDS) * self.n  # every field (n values each), then dr and ddr (3 each)
         out = np.empty((N, width + 6))
-        buffer, run = self._mapped[N].buffer()
-        buffer.set_arg(0, memoryview(s_grid))
-        buffer.set_res(0, memoryview(out))
-        run()
+        for start in range(0, N, CHUNK):
+            stop = min(start + CHUNK, N)
+            self._evaluate_chunk(s_grid[start:stop], out[start:stop])
         out.flags.writeable = False
         s_grid.flags.writeable = False
         per_field = out[:, :width].reshape(N, len(FIELDS), self.n)  # DM columns: the s points
         arrays = {k: per_field[:, i] for i, k in enumerate(FIELDS)}
         tool = {"dr": out[:, width : width + 3], "ddr": out[:, width + 3 :]}
         return Coefficients(s=s_grid, **tool, **arrays)
+
+    def _evaluate_chunk(self, s: np.ndarray, out: np.ndarray) -> None:
+        """At most CHUNK points into the rows of ``out``, by a map over a power of two of
+        points (padded with the last s): mapping over every new grid size cost more than the
+        evaluation (55 ms for 9001 points, a 7-axis arm)."""
+        size = min(CHUNK, 1 << (s.size - 1).bit_length())
+        if size not in self._mapped:
+            self._mapped[size] = self._numeric.map(size)
+        if size != s.size:
+            padded = np.empty((size, out.shape[1]))
+            self._run(size, np.r_[s, np.full(size - s.size, s[-1])], padded)
+            out[:] = padded[: s.size]
+        else:
+            self._run(size, np.ascontiguousarray(s), out)
+
+    def _run(self, size: int, s: np.ndarray, out: np.ndarray) -> None:
+        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
+        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
+        buffer, run = self._mapped[size].buffer()
+        buffer.set_arg(0, memoryview(s))
+        buffer.set_res(0, memoryview(out))
+        run()
 
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""

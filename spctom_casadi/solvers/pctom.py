@@ -96,12 +96,19 @@ def _u_lines(P, Q, R, lo, hi):
     return k, l0, h0
 
 
-def _backward_lines(P, Q, R, lo, hi, ds: float):
-    """X_i (no bound from K_{i+1} above) and the lines c_i <= alpha c_{i+1} + beta (N, 2n).
+def _bounding_u(k, l0, h0) -> np.ndarray:
+    """The row columns that bound u somewhere on the grid (a joint velocity row at the step's
+    start, P = 0, never does: it bounds x alone, through X_i): the only ones the sequential
+    passes need."""
+    return ~np.all(np.isneginf(l0) & np.isposinf(h0), axis=0)
+
+
+def _backward_lines(P, Q, R, lo, hi, ds: float, lines):
+    """X_i (no bound from K_{i+1} above) and the lines c_i <= alpha c_{i+1} + beta (N, r).
 
     X_i: the x-interval of the rows plus 0 <= x + 2 ds u (curves.rows_z with the step row
     appended, upper end +inf). The lines pair the step row's upper end, u <= (c - x) / (2 ds),
-    with every lower bound on u: l0 - k x <= (c - x) / (2 ds).
+    with every lower bound on u (``lines``, :func:`_u_lines`): l0 - k x <= (c - x) / (2 ds).
     """
     N = P.shape[0]
     one = np.ones((N, 1))
@@ -109,7 +116,7 @@ def _backward_lines(P, Q, R, lo, hi, ds: float):
     loz = np.hstack([np.broadcast_to(lo, P.shape), 0 * one])
     hiz = np.hstack([np.broadcast_to(hi, P.shape), np.inf * one])
     x_lo, X = curves.rows_z(Pz, Qz, Rz, loz, hiz)
-    k, l0, _ = _u_lines(P, Q, R, lo, hi)
+    k, l0, _ = lines
     g = 1.0 / (2 * ds) - k
     with np.errstate(divide="ignore", invalid="ignore"):
         alpha = np.where(g > 0, 1.0 / (2 * ds * g), 0.0)
@@ -239,9 +246,11 @@ def plan_pctom(
     _check_vlc(s, vlc)
     P, Q, R = _interval_rows(rows, ds)
     lo2, hi2 = np.tile(rows.lo, 2), np.tile(rows.hi, 2)  # both step ends
-    _, X, alpha, beta = _backward_lines(P, Q, R, lo2, hi2, ds)
-    c = _backward(X, alpha, beta)
     lines = _u_lines(P, Q, R, lo2, hi2)
+    _, X, alpha, beta = _backward_lines(P, Q, R, lo2, hi2, ds, lines)
+    bounding = _bounding_u(*lines)
+    lines = tuple(v[:, bounding] for v in lines)
+    c = _backward(X, alpha[:, bounding], beta[:, bounding])
     x, u, gap = _forward(*lines, c, ds)
     sd = np.sqrt(x)
     _check_vlc(s, vlc, sd)
