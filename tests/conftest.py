@@ -19,6 +19,7 @@ if importlib.util.find_spec("spctom_casadi") is None:  # running from a source c
     sys.path.insert(0, str(FsPath(__file__).resolve().parents[1]))
 
 from spctom_casadi import PathDynamics, load_path, load_robot  # noqa: E402
+from spctom_casadi.model.joint_path import waypoint_path  # noqa: E402
 
 # Compiled code (spctom_casadi.solvers.compiled) is off in the suite unless asked for with
 # SPCTOM_NO_COMPILE=0: the default "auto" mode would leave a background gcc and a cached
@@ -28,6 +29,25 @@ os.environ.setdefault("SPCTOM_NO_COMPILE", "1")
 
 CASES = (("elbow", "parabolic"), ("elbow", "circular"), ("scorbot", "line"))
 CASE_IDS = [f"{r}-{p}" for r, p in CASES]
+
+# The URDF arms of tests/data on issue 13's waypoint paths (benchmarks/bench_speed.py's).
+ARM_FILES = {"ur5": "ur5.urdf", "panda": "panda_arm.urdf"}
+ISSUE13_WAYPOINTS = {
+    "ur5": [
+        [0.775, -1.302, -2.596, -2.734, 1.772, 2.334],
+        [0.603, 1.298, 0.247, 2.46, 1.786, -2.812],
+        [2.021, -2.638, 1.299, -1.834, 2.054, 0.234],
+        [-1.133, -0.437, -2.667, -2.125, 0.965, 0.832],
+        [0.652, -0.658, 2.812, 2.719, 1.049, 0.851],
+    ],
+    "panda": [
+        [0.714, -0.73, -2.394, -2.877, 1.634, 2.736, 0.556],
+        [1.197, 0.138, 2.269, -0.717, -2.593, 2.578, -2.432],
+        [1.198, -1.029, 1.894, -1.459, -1.045, 1.342, -2.46],
+        [-1.959, 0.541, 0.768, -1.259, -0.607, 2.976, 2.508],
+        [0.968, 0.477, 0.983, -1.871, -1.903, 2.192, 0.132],
+    ],
+}
 
 # A dense grid for sampled checks: 5e-5 apart, fine enough that a jump or a kink of q shows.
 DENSE = np.linspace(0.0, 1.0, 20001)
@@ -85,3 +105,13 @@ def case(request, dynamics):
 def dense_coefficients(dynamics):
     """Every case evaluated once on the dense grid."""
     return {p: pd.evaluate(DENSE) for p, pd in dynamics.items()}
+
+
+@pytest.fixture(scope="session", params=sorted(ARM_FILES))
+def arm_dynamics(request):
+    """(name, PathDynamics) of a test URDF arm on issue 13's waypoint path: the recursive
+    Newton-Euler route (URDF robots), position limits off (the Panda's spline leaves them
+    between the waypoints, as the issue says)."""
+    robot = load_robot(FsPath(__file__).parent / "data" / ARM_FILES[request.param])
+    path = waypoint_path(request.param, np.array(ISSUE13_WAYPOINTS[request.param]))
+    return request.param, PathDynamics(robot, path, check_position_limits=False)

@@ -37,6 +37,16 @@ def _third_derivative_bound(pd: PathDynamics, name: str) -> np.ndarray:
 def test_coefficients_against_finite_differences(case):
     """dq, ddq, dddq, b - 2B (= dA/ds), c (= dB/ds), d (= dG/ds) by central differences."""
     _, path_name, pd = case
+    _assert_derivatives_match_differences(path_name, pd)
+
+
+def test_arm_coefficients_against_finite_differences(arm_dynamics):
+    """The same on the URDF arms, whose A, B, G come from the recursive Newton-Euler and
+    their s-derivatives from one forward sweep along s (spctom_casadi.model.rnea)."""
+    _assert_derivatives_match_differences(*arm_dynamics)
+
+
+def _assert_derivatives_match_differences(path_name: str, pd: PathDynamics) -> None:
     mid, plus, minus = pd.evaluate(GRID), pd.evaluate(GRID + H), pd.evaluate(GRID - H)
     lines = []
     for F, D in PAIRS:
@@ -44,7 +54,10 @@ def test_coefficients_against_finite_differences(case):
         err = np.max(np.abs(fd - _field(mid, D)), axis=0)
         # Central FD error: truncation H^2/6 |F'''| plus roundoff ~4 eps |F| / H (each of the
         # two evaluations carries a few eps |F|); x2 since F''' is only estimated by sampling.
-        f_scale = np.max(np.abs(_field(mid, F)), axis=0)
+        # |F| is the field's largest over all joints: a joint's entry is a sum of terms of
+        # that size that may cancel (a URDF base yaw's G_1 = 0 is ~1e-15 of roundoff left by
+        # the recursion's moments of ~50 N m), and its roundoff is that of the terms.
+        f_scale = np.max(np.abs(_field(mid, F)))
         tol = 2 * (H**2 / 6 * _third_derivative_bound(pd, F) + 4 * EPS * f_scale / H) + 1e-14
         j = int(np.argmax(err / tol))  # the joint closest to its tolerance
         rel = err[j] / np.max(np.abs(_field(mid, D)[:, j]))
@@ -79,6 +92,16 @@ def _quintic_route(pd: PathDynamics) -> ca.Function:
 
 def test_torque_and_jerk_equations_against_time_route(case):
     _, path_name, pd = case
+    _assert_equations_match_time_route(path_name, pd)
+
+
+def test_arm_equations_against_time_route(arm_dynamics):
+    """The URDF arms: coefficients by the recursive Newton-Euler, the time route by the
+    model's definition (M, Christoffel symbols by AD, G): two routes to the same torques."""
+    _assert_equations_match_time_route(*arm_dynamics)
+
+
+def _assert_equations_match_time_route(path_name: str, pd: PathDynamics) -> None:
     t = np.linspace(0.0, T_END, 401)
     s, sd, sdd, sddd, torque, rate = (np.asarray(v) for v in _quintic_route(pd).map(t.size)(t))
     co = pd.evaluate(s.ravel())
