@@ -148,3 +148,43 @@ def test_jl_vlc_without_torque_bounds_is_not_lower(parabolic):
     lim = load_limits("elbow", "medium")
     with_t = curves.sd_max_J(co, lim)
     assert np.all(curves.sd_max_J(co, lim, with_torque=False) >= with_t * (1 - 1e-9))
+
+
+def _feasible(P, Q, R, lo, hi, z) -> bool:
+    """Some w meets lo <= P w + Q z + R <= hi in every row (one point, rows written out)."""
+    w_lo, w_hi = -np.inf, np.inf
+    for p, q, r, a, b in zip(P, Q, R, lo, hi, strict=True):
+        rest = q * z + r
+        if p == 0:
+            if not a <= rest <= b:
+                return False
+            continue
+        e1, e2 = (a - rest) / p, (b - rest) / p
+        w_lo, w_hi = max(w_lo, min(e1, e2)), min(w_hi, max(e1, e2))
+    return w_lo <= w_hi
+
+
+def test_rows_z_with_rows_that_vanish_somewhere_against_direct_feasibility():
+    """rows_z pairs only the rows that bound w at some point; a row with P = 0 at some points
+    only (an actuator whose A_i crosses zero along the path) must still be paired where it
+    bounds w. Each interval end is checked by direct feasibility just inside and outside."""
+    rng = np.random.default_rng(21)
+    m, r = 300, 6
+    P, Q, R = rng.normal(size=(m, r)), rng.normal(size=(m, r)), rng.normal(0, 0.3, (m, r))
+    P[:, 5] = 0.0  # a joint velocity row: P = 0 throughout
+    Q[:, 5] = np.abs(Q[:, 5])
+    P[rng.random(m) < 0.5, 0] = 0.0  # this row bounds w at half of the points only
+    lo, hi = -np.ones(r), np.ones(r)
+    z_lo, z_hi = curves.rows_z(P, Q, R, lo, hi)
+    checked = 0
+    for k in range(m):
+        if not (np.isfinite(z_lo[k]) and np.isfinite(z_hi[k]) and z_lo[k] < z_hi[k]):
+            continue
+        # 1e-7 of the interval's width (or of 1): far above roundoff in the ends (~1e-15),
+        # far below the interval itself, so a wrong end is seen on one side or the other
+        d = 1e-7 * max(z_hi[k] - z_lo[k], 1.0)
+        row = (P[k], Q[k], R[k], lo, hi)
+        assert _feasible(*row, z_lo[k] + d) and _feasible(*row, z_hi[k] - d), k
+        assert not _feasible(*row, z_lo[k] - d) and not _feasible(*row, z_hi[k] + d), k
+        checked += 1
+    assert checked > m // 3  # enough non-empty intervals for the check to mean something

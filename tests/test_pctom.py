@@ -212,3 +212,28 @@ def test_replanning_the_same_path_reuses_the_coefficients(dyn):
         co.A[0, 0] = 1.0  # read-only: a caller cannot corrupt what others are given
     again = solve_pctom(d, load_limits("scorbot", "medium"), intervals=400)  # jerk limits: ignored
     assert again.motion_time == first.motion_time
+
+
+def test_a_joint_at_rest_on_part_of_the_path_keeps_its_torque_row():
+    """The elbow's waist stands still for s < 0.5 (its A_1 = B_1 = Cg_1 = 0 there: M is block
+    diagonal, G_1 = 0), then turns by 2 rad: its torque row bounds sdd on the second half
+    only. The plan must still ride the waist's torque limit there, at the nodes, without a
+    back-off (a row dropped from the passes because it vanishes somewhere would be found
+    only by the dense check, as a broken limit)."""
+    from spctom_casadi.model.joint_path import JointPath
+
+    def joints(s):
+        blend = 10 * s**3 - 15 * s**4 + 6 * s**5
+        waist = ca.if_else(s < 0.5, 0.0, 2.0 * (2 * s - 1) ** 4)  # C3 at s = 0.5
+        return ca.vertcat(waist, 0.3 + 0.6 * blend, -1.2 + 0.8 * blend)
+
+    dyn = PathDynamics(load_robot("elbow"), JointPath("waist late", joints))
+    co = dyn.evaluate(np.linspace(0.0, 0.5, 51))
+    assert np.all(co.A[:, 0] == 0) and np.all(co.B[:, 0] == 0)  # the row really vanishes
+    limits = load_limits("elbow")
+    traj = solve_pctom(dyn, limits, intervals=1000)
+    assert traj.info.margin == 0 and traj.check_result.max_torque_ratio <= 1.001
+    late = traj.s >= 0.5
+    torque = dyn.evaluate(traj.s).torque(traj.sd, np.r_[traj.sdd, traj.sdd[-1]])
+    waist = limit_ratio(torque[late, :1], limits.torque_min[:1], limits.torque_max[:1])
+    assert waist.max() >= 0.999  # the waist's limit is what the second half rides

@@ -43,7 +43,8 @@ RTOL = 1e-12
 
 
 def _slider_urdf(tmp_path) -> FsPath:
-    """planar2.urdf hung from a prismatic slider on a tilted axis (origin rotated too)."""
+    """planar2.urdf hung from a prismatic slider on a tilted axis (origin rotated too), with
+    a prismatic ram at its end."""
     tree = ET.parse(DATA / "planar2.urdf")
     root = tree.getroot()
     next(j for j in root.findall("joint") if j.get("name") == "j1").find("parent").set(
@@ -61,6 +62,25 @@ def _slider_urdf(tmp_path) -> FsPath:
             '<joint name="slide" type="prismatic"><parent link="world"/><child link="carriage"/>'
             '<origin xyz="0.1 0.2 0.3" rpy="0.4 -0.3 0.2"/><axis xyz="0.3 0.4 0.866"/>'
             '<limit effort="200" velocity="1" lower="0" upper="1"/></joint>'
+        )
+    )
+    # and a telescopic ram at the end, on a tilted axis: a prismatic joint moved by the
+    # revolute ones before it (its Coriolis term 2 w x (axis qd) is not zero there)
+    next(j for j in root.findall("joint") if j.get("name") == "tool").find("parent").set(
+        "link", "ram"
+    )
+    root.append(
+        ET.fromstring(
+            '<link name="ram"><inertial><origin xyz="0.05 -0.02 0.01" rpy="0.1 0.2 -0.3"/>'
+            '<mass value="0.8"/><inertia ixx="0.002" ixy="0.0001" ixz="0" iyy="0.003" '
+            'iyz="0.0002" izz="0.001"/></inertial></link>'
+        )
+    )
+    root.append(
+        ET.fromstring(
+            '<joint name="telescope" type="prismatic"><parent link="link2"/><child link="ram"/>'
+            '<origin xyz="0.6 0.05 0" rpy="0.3 0 0.5"/><axis xyz="0.8 0 0.6"/>'
+            '<limit effort="50" velocity="1" lower="0" upper="0.3"/></joint>'
         )
     )
     out = tmp_path / "slider.urdf"
@@ -85,8 +105,9 @@ def test_rnea_equals_mass_matrix_christoffel_gravity(name, gravity, tmp_path):
     path = _slider_urdf(tmp_path) if name == "slider" else DATA / name
     robot, chain = load_urdf(path, gravity=gravity), parse_urdf(path)
     n, ours = robot.n, rnea_function(chain, gravity)
-    if name == "slider":
-        assert chain.joints[0].kind == "prismatic"  # the translational terms are exercised
+    if name == "slider":  # the translational terms are exercised, at the base and moved
+        kinds = [j.kind for j in chain.joints]
+        assert kinds == ["prismatic", "revolute", "continuous", "prismatic"]
     rng = np.random.default_rng(13)
     worst = 0.0
     for _ in range(30):
