@@ -237,3 +237,29 @@ def test_a_joint_at_rest_on_part_of_the_path_keeps_its_torque_row():
     torque = dyn.evaluate(traj.s).torque(traj.sd, np.r_[traj.sdd, traj.sdd[-1]])
     waist = limit_ratio(torque[late, :1], limits.torque_min[:1], limits.torque_max[:1])
     assert waist.max() >= 0.999  # the waist's limit is what the second half rides
+
+
+def test_rows_that_bound_x_alone_once_per_node_is_exact(arm_dynamics, monkeypatch):
+    """_interval_rows leaves out the end copy of a row with P = 0 (a joint velocity row is the
+    next step's start row there). Against the plain two-ended rows written here, every row at
+    both ends of every step: the same plan, on an arm whose joint velocity limits are met."""
+    from spctom_casadi.problem.constraints import linear_in_x
+    from spctom_casadi.solvers import pctom
+
+    def both_ends(rows, ds):
+        A, B, C = linear_in_x(rows)
+        P = np.hstack([A[:-1], A[1:] + 2 * ds * B[1:]])
+        lo, hi = np.tile(rows.lo, 2), np.tile(rows.hi, 2)
+        return P, np.hstack([B[:-1], B[1:]]), np.hstack([C[:-1], C[1:]]), lo, hi
+
+    _, dyn = arm_dynamics
+    limits = dyn.robot.limits.planning_limits()  # URDF efforts and joint velocities
+    co = dyn.evaluate(np.linspace(0.0, 1.0, 501))
+    fast = pctom.plan_pctom(dyn, co, limits)
+    monkeypatch.setattr(pctom, "_interval_rows", both_ends)
+    plain = pctom.plan_pctom(dyn, co, limits)
+    speed = np.abs(co.dq * plain.sd[:, None]) / limits.velocity_max
+    assert speed.max() >= 0.999  # a velocity limit is met: the left-out rows matter here
+    # the same min / max over the same candidate lines, the redundant ones removed: equal up
+    # to the order of the comparisons (roundoff, 1e-12 of the largest sd)
+    np.testing.assert_allclose(fast.sd, plain.sd, rtol=0, atol=1e-12 * plain.sd.max())
