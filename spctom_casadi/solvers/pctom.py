@@ -10,6 +10,7 @@ Each interval carries 4n linear rows in (x_i, u_i): the torque (2.42) at both of
     T_min <= A_i u + B_i x_i + Cg_i <= T_max                                   (start, s_i)
     T_min <= (A_{i+1} + 2 ds B_{i+1}) u + B_{i+1} x_i + Cg_{i+1} <= T_max       (end, s_{i+1})
 
+(a row that bounds x alone, such as a joint velocity, once per node: :func:`_interval_rows`),
 so both one-sided torques at every node obey the limits exactly; between the nodes the torque
 A(s) u + B(s) x(s) + Cg(s) is smooth and bulges past the chord by O(ds^2) only. The dense check
 of :meth:`Trajectory.certified` measures it (well inside its 0.1 % tolerance on the thesis's
@@ -77,13 +78,21 @@ class PctomInfo(SolverInfo):
 
 
 def _interval_rows(rows: Rows, ds: float):
-    """Rows (P, Q, R) of shape (N, 2r) in (x_i, u_i): every second-order row (torque, joint
-    velocity and acceleration) at the start and the end of each step."""
+    """Rows (P, Q, R) of shape (N, r') in (x_i, u_i) and their bounds (lo, hi): every
+    second-order row (torque, joint velocity and acceleration) at the start and the end of
+    each step.
+
+    A row with P = 0 at every node (joint velocity, tool speed) bounds x alone: at the end of
+    step i it is the same row at the start of step i + 1, on x_{i+1} <= c_{i+1}, which K_{i+1}
+    already meets (and at the last node x_N = 0, the static check's case). Its end copy is
+    left out: exact, and the pairs of :func:`curves.rows_z` are the cost (O(r'^2) a step).
+    """
     A, B, C = linear_in_x(rows)
-    P = np.hstack([A[:-1], A[1:] + 2 * ds * B[1:]])
-    Q = np.hstack([B[:-1], B[1:]])
-    R = np.hstack([C[:-1], C[1:]])
-    return P, Q, R
+    ends = ~np.all(A == 0, axis=0)  # rows whose end copy is not a start row of the next step
+    P = np.hstack([A[:-1], (A[1:] + 2 * ds * B[1:])[:, ends]])
+    Q = np.hstack([B[:-1], B[1:, ends]])
+    R = np.hstack([C[:-1], C[1:, ends]])
+    return P, Q, R, np.r_[rows.lo, rows.lo[ends]], np.r_[rows.hi, rows.hi[ends]]
 
 
 def _u_lines(P, Q, R, lo, hi):
@@ -244,8 +253,7 @@ def plan_pctom(
     _check_static(s, rows)
     vlc = curves.vlc_rows(rows)
     _check_vlc(s, vlc)
-    P, Q, R = _interval_rows(rows, ds)
-    lo2, hi2 = np.tile(rows.lo, 2), np.tile(rows.hi, 2)  # both step ends
+    P, Q, R, lo2, hi2 = _interval_rows(rows, ds)  # both step ends
     lines = _u_lines(P, Q, R, lo2, hi2)
     _, X, alpha, beta = _backward_lines(P, Q, R, lo2, hi2, ds, lines)
     bounding = _bounding_u(*lines)
