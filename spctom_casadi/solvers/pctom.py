@@ -152,21 +152,24 @@ def _forward(k, l0, h0, c, ds: float):
     """x_0 = 0, u_i = the largest admissible u keeping x_{i+1} <= c_{i+1}; returns (x, u, gap).
 
     gap: the worst excess of the lower bound on u over the chosen u (> 0 only by round-off,
-    as x_i lies in K_i). Lists for speed, as in :func:`_backward`.
+    as x_i lies in K_i), computed for all steps at once after the sequential pass, which
+    needs the upper bounds only. Lists for speed, as in :func:`_backward`.
     """
     N = k.shape[0]
     x = [0.0] * (N + 1)
-    kl, ll, hl, cl = k.tolist(), l0.tolist(), h0.tolist(), c.tolist()
-    gap, w = 0.0, 2 * ds
+    kl, hl, cl = k.tolist(), h0.tolist(), c.tolist()
+    w = 2 * ds
     for i in range(N):
         xi = x[i]
         up = min(
             min([h - kk * xi for h, kk in zip(hl[i], kl[i], strict=True)]), (cl[i + 1] - xi) / w
         )
-        down = max(max([lo - kk * xi for lo, kk in zip(ll[i], kl[i], strict=True)]), -xi / w)
-        gap = max(gap, down - up)
         x[i + 1] = min(max(xi + w * up, 0.0), cl[i + 1])
     x = np.array(x)
+    xs = x[:-1, None]
+    up = np.minimum(np.min(h0 - k * xs, axis=1), (c[1:] - x[:-1]) / w)
+    down = np.maximum(np.max(l0 - k * xs, axis=1), -x[:-1] / w)
+    gap = float(max(0.0, np.max(down - up)))
     return x, np.diff(x) / w, gap  # u from x keeps x exactly linear in s on each step
 
 
