@@ -6,7 +6,9 @@ with fixed or mimic joints, while the mass matrix and gravity of a serial chain 
 lines. The file is parsed with the standard library's ``xml.etree.ElementTree``.
 
 Dynamics, the terms of (B-1) (the Christoffel symbols (B-8) then come from M by AD in
-:class:`~spctom_casadi.model.robot.Robot`)::
+:class:`~spctom_casadi.model.robot.Robot`; the robot also carries the chain's recursive
+Newton-Euler, :mod:`spctom_casadi.model.rnea`, the O(n) route to the same torques that
+:class:`~spctom_casadi.problem.dynamics.PathDynamics` uses)::
 
     M(q) = sum_k  m_k J_vk^T J_vk + J_wk^T R_k I_k R_k^T J_wk,     G(q) = -sum_k m_k J_vk^T g
 

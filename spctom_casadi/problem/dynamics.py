@@ -7,11 +7,16 @@ Torque (2.37-2.41) and jerk (2.31-2.36, misprints corrected in docs/method.md#pa
     A = M q',  B = M q'' + C(q', q'),  Cg = G,  a = A,  b = dA/ds + 2 B,  c = dB/ds,  d = dG/ds
 
 q(s) comes from the robot's IK of r(s); q', q'', q''' and the total s-derivatives are exact,
-by algorithmic differentiation of CasADi expressions in s. Numeric work on a grid goes
-through one mapped Function with all fields stacked in one output
-(:meth:`PathDynamics.evaluate`), as compiled C from the user's cache when there is one
-(:mod:`spctom_casadi.solvers.compiled`; ~25x faster than the virtual machine on a 6-axis
-arm).
+by algorithmic differentiation of CasADi expressions in s. A, B and G come from M, the
+Christoffel symbols and G (the TOML robots' closed forms), or, for a robot with a recursive
+inverse dynamics (a URDF chain's Newton-Euler, :mod:`spctom_casadi.model.rnea`), as
+A = ID(q, 0, q') and B = ID(q, q', q'') without gravity and G = ID(q, 0, 0): expressions
+that grow as O(n), not with M's chain Jacobians and the Christoffels (a 7-axis arm's
+fields: 5300 SX operations against 72000), with one forward sweep along s for dA/ds, dB/ds
+and dG/ds. Numeric work on a grid goes through one mapped Function with all fields stacked
+in one output (:meth:`PathDynamics.evaluate`, in chunks of a fixed size), as compiled C from
+the user's cache when there is one (:mod:`spctom_casadi.solvers.compiled`; ~40x faster than
+the virtual machine on a 7-axis arm).
 """
 
 from __future__ import annotations

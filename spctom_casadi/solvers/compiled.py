@@ -1,10 +1,10 @@
 """Compiled C code of CasADi Functions (the NLP's, the path dynamics'), cached as libraries.
 
 The CasADi virtual machine spends most of an Ipopt iteration of the elbow NLP (N = 200) in the
-constraint Jacobian and the Hessian of the Lagrangian, and ~0.3 ms per s-point in the exact
-path coefficients of a 6-axis arm; the same Functions generated as C and compiled are 3-5x
-(NLP) and ~25x (coefficients) faster (benchmarks/bench_speed.py). Compiling costs seconds (gcc
-on 0.4-6 MB of C), so a library is built once and kept in a user cache folder,
+constraint Jacobian and the Hessian of the Lagrangian, and 40-100 us per s-point in the exact
+path coefficients of a 6- or 7-axis arm; the same Functions generated as C and compiled are
+3-5x (NLP) and 15-50x (coefficients) faster (benchmarks/bench_speed.py). Compiling costs
+seconds (gcc on 0.4-6 MB of C), so a library is built once and kept in a user cache folder,
 ``$XDG_CACHE_HOME/spctom_casadi`` (else ``~/.cache/spctom_casadi``), named by a key that
 hashes everything that defines the generated code: the caller's description (robot, path, N,
 limit kinds, the source of the code that assembles the NLP), the serialized CasADi Function
