@@ -5,8 +5,9 @@ one outward pass (link velocities and accelerations) and one inward pass (link f
 moments), in link frames (Craig, *Introduction to Robotics*, ch. 6; Featherstone, *Rigid Body
 Dynamics Algorithms*, 5.3). Its expression grows as O(n) in the number of joints, where M(q)
 from chain Jacobians and the Christoffel symbols by AD grow as O(n^3) or more: a 7-axis arm's
-path coefficients (:class:`~spctom_casadi.problem.dynamics.PathDynamics`) take ~2000 SX
-operations this way, against ~70000 from M and the Christoffels.
+path coefficients (:class:`~spctom_casadi.problem.dynamics.PathDynamics`, every field with
+its s-derivatives) take ~5300 SX operations this way, against ~72000 from M and the
+Christoffels (the torques alone: ~1200 against ~57000).
 
 The model's definition stays M, the Christoffel symbols (B-8) and G
 (:class:`~spctom_casadi.model.robot.Robot`); this is a second, cheaper route to the same

@@ -192,22 +192,8 @@ class PathDynamics:
         # the total s-derivatives, in one forward sweep along s for all three
         dA, dB, dG = ca.vertsplit(ca.jacobian(ca.vertcat(A, B, G), s), [0, n, 2 * n, 3 * n])
         fc, fv = self._friction()
-        return [
-            q,
-            dq,
-            ddq,
-            dddq,
-            A,
-            B,
-            G,
-            A,
-            dA + 2 * B,
-            dB,
-            dG,
-            fc * ca.sign(dq),
-            fv * dq,
-            fv * ddq,
-        ]
+        friction = [fc * ca.sign(dq), fv * dq, fv * ddq]
+        return [q, dq, ddq, dddq, A, B, G, A, dA + 2 * B, dB, dG, *friction]
 
     def _torque_terms(self, q: ca.SX, dq: ca.SX, ddq: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """A = M q', B = M q'' + C(q', q'), Cg = G (2.39-2.41).
