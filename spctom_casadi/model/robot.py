@@ -49,7 +49,8 @@ class Robot:
     (``M qdd + C(qd, qd)``, plus ``G`` with gravity) whose expression grows as O(n), e.g.
     the recursive Newton-Euler of a URDF chain (:mod:`spctom_casadi.model.rnea`);
     :class:`~spctom_casadi.problem.dynamics.PathDynamics` then forms the path coefficients
-    with it. M, the Christoffel symbols and G stay the model's definition.
+    with it (``dataclasses.replace(robot, rnea=None)`` forms them from M, C and G instead).
+    M, the Christoffel symbols and G stay the model's definition.
     """
 
     name: str
