@@ -189,3 +189,8 @@ def test_chunked_evaluation_equals_one_call(arm_routes, size):
         ref = np.asarray(value).T
         scale = max(np.max(np.abs(ref)), 1e-300)
         np.testing.assert_allclose(getattr(co, name), ref, rtol=0, atol=1e-13 * scale)
+
+
+def test_an_inverse_dynamics_of_the_wrong_size_is_refused(elbow):
+    with pytest.raises(ValueError, match="n = 3 joints but its rnea gives 2 torques"):
+        dataclasses.replace(elbow, rnea=lambda q, qd, qdd, with_gravity=True: qdd[:2])

@@ -104,8 +104,13 @@ class Robot:
         """(q, qd, qdd) -> (M qdd + C(qd, qd), G) by the recursive route, built once: called
         on a path's SX expressions it is copied in by CasADi, not re-traced in Python."""
         qd, qdd, zero = ca.SX.sym("qd", self.n), ca.SX.sym("qdd", self.n), ca.SX.zeros(self.n)
-        motion = ca.SX(self.rnea(self.q, qd, qdd, False))
-        gravity = ca.SX(self.rnea(self.q, zero, zero, True))
+        motion = ca.vec(ca.SX(self.rnea(self.q, qd, qdd, False)))
+        gravity = ca.vec(ca.SX(self.rnea(self.q, zero, zero, True)))
+        if motion.numel() != self.n or gravity.numel() != self.n:
+            raise ValueError(
+                f"{self.source}: robot {self.name!r} has n = {self.n} joints but its rnea "
+                f"gives {motion.numel()} torques"
+            )
         return ca.Function(
             "rnea", [self.q, qd, qdd], [motion, gravity], ["q", "qd", "qdd"], ["tau", "G"]
         )
