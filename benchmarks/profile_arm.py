@@ -56,7 +56,7 @@ def build_stages(dyn: sc.PathDynamics, stages: dict) -> None:
     # what "auto" does before loading: the key (the Function serialized, hashed), a stat
     key = timed(stages, "compiled lookup (key)", compiled.library_key, "profile", stacked)
     compiled.cached_library(key)
-    timed(stages, "checks (rates, M on 2001 s)", check_model_on_path, dyn)
+    timed(stages, "model check (M on 2001 s)", check_model_on_path, dyn)
 
 
 def route(robot, path, repeat: int, code) -> None:
