@@ -6,7 +6,7 @@
 For each route to the coefficients, the recursive Newton-Euler (what a URDF robot uses) and
 M + Christoffel symbols by AD + G (the model's definition, ``rnea=None``; the route before
 issue 13's third round): the SX expressions, the CSE'd Function, the compiled-code lookup
-(``compiled_function``: serializing the Function for its key), the PathDynamics checks, and
+(``compiled_functions``: serializing the Function for its key), the PathDynamics checks, and
 the whole build (compiled library cached for the recursive route; the virtual machine for
 the other, whose C takes gcc about a minute). Then the PCTOM's first call on the
 recursive route, split into the coefficients on the planning grid, the plan (VLC, the
@@ -53,7 +53,7 @@ def build_stages(dyn: sc.PathDynamics, stages: dict) -> None:
     exprs = timed(stages, "SX expressions", dyn._expressions, dyn.q_expr)
     fn = timed(stages, "Function (cse)", ca.Function, "f", [dyn.s], exprs, {"cse": True})
     stacked = ca.Function("st", [dyn.s], [ca.densify(ca.vertcat(*fn.call([dyn.s])))])
-    # what "auto" does before loading: the key (the Function serialized, hashed), a stat
+    # what "auto" does before loading: the key (the Functions serialized, hashed), a stat
     key = timed(stages, "compiled lookup (key)", compiled.library_key, "profile", stacked)
     compiled.cached_library(key)
     timed(stages, "model check (M on 2001 s)", check_model_on_path, dyn)

@@ -194,3 +194,16 @@ def test_chunked_evaluation_equals_one_call(arm_routes, size):
 def test_an_inverse_dynamics_of_the_wrong_size_is_refused(elbow):
     with pytest.raises(ValueError, match="n = 3 joints but its rnea gives 2 torques"):
         dataclasses.replace(elbow, rnea=lambda q, qd, qdd, with_gravity=True: qdd[:2])
+
+
+def test_mass_matrix_on_the_path_is_the_models(arm_routes):
+    """PathDynamics.mass_matrix (what the positive-definiteness check reads, compiled with the
+    coefficients) against the robot's M at the path's q, point by point (the same sums, 1e-12
+    of the largest entry for their order)."""
+    _, dyn, _ = arm_routes
+    grid = np.linspace(0.0, 1.0, 37)
+    mats, q = dyn.mass_matrix(grid), dyn.evaluate(grid).q
+    for k in range(grid.size):
+        ref = np.asarray(dyn.robot.M(q[k]))
+        np.testing.assert_allclose(mats[k], ref, rtol=0, atol=RTOL * np.abs(ref).max())
+    assert not np.allclose(mats[0], mats[-1])  # M varies along the path: the order is seen

@@ -33,7 +33,7 @@ from spctom_casadi.model.joint_limits import POSITION_GRID, check_positions
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
-from spctom_casadi.solvers.compiled import compiled_function
+from spctom_casadi.solvers.compiled import compiled_functions
 
 MEMO_GRIDS = 4  # grids remembered by PathDynamics.evaluate
 CHUNK = 1024  # points per mapped call of PathDynamics.evaluate (a power of two)
@@ -93,6 +93,44 @@ class Coefficients:
         )
 
 
+class _OnGrid:
+    """A CasADi Function of one s with one dense column output, evaluated on a grid of s into
+    a numpy array (len(s), width), by maps over chunks of CHUNK points (the last padded to a
+    power of two with its last s): CasADi's ``map(N)`` of a compiled Function costs O(N) to
+    build, more than the evaluation (55 ms for 9001 points, a 7-axis arm), and every new
+    grid size paid it."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn, self.width = fn, fn.size1_out(0)
+        self._mapped: dict[int, ca.Function] = {}
+
+    def __call__(self, s_grid: np.ndarray) -> np.ndarray:
+        out = np.empty((s_grid.size, self.width))
+        for start in range(0, s_grid.size, CHUNK):
+            stop = min(start + CHUNK, s_grid.size)
+            self._chunk(s_grid[start:stop], out[start:stop])
+        return out
+
+    def _chunk(self, s: np.ndarray, out: np.ndarray) -> None:
+        size = min(CHUNK, 1 << (s.size - 1).bit_length())
+        if size not in self._mapped:
+            self._mapped[size] = self.fn.map(size)
+        if size != s.size:
+            padded = np.empty((size, self.width))
+            self._run(size, np.r_[s, np.full(size - s.size, s[-1])], padded)
+            out[:] = padded[: s.size]
+        else:
+            self._run(size, np.ascontiguousarray(s), out)
+
+    def _run(self, size: int, s: np.ndarray, out: np.ndarray) -> None:
+        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
+        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
+        buffer, run = self._mapped[size].buffer()
+        buffer.set_arg(0, memoryview(s))
+        buffer.set_res(0, memoryview(out))
+        run()
+
+
 class PathDynamics:
     """The robot ``robot`` following ``path`` on IK branch ``branch``.
 
@@ -149,8 +187,12 @@ class PathDynamics:
         outputs = self.function.call([self.s])
         stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.densify(ca.vertcat(*outputs))])
         description = f"dyn_{robot.name}_{path.name}_{self.branch}_{plan_friction}"
-        self._numeric, self.code = compiled_function(stacked, description, compile)
-        self._mapped: dict[int, ca.Function] = {}
+        # M(q(s)) for the model check, in the same library (one gcc, one file)
+        M = ca.substitute(robot.M_fun(robot.q), robot.q, self.q_expr)
+        mass = ca.Function("mass_on_path", [self.s], [ca.densify(ca.vec(M))])
+        functions, self.code = compiled_functions([stacked, mass], description, compile)
+        self._numeric = functions[0]
+        self._grid, self._mass = _OnGrid(functions[0]), _OnGrid(functions[1])
         self._memo: OrderedDict[int, Coefficients] = OrderedDict()
         self._check_joint_rates(max_joint_rate)
         check_model_on_path(self)
@@ -290,10 +332,7 @@ class PathDynamics:
     def _evaluate(self, s_grid: np.ndarray) -> Coefficients:
         N = s_grid.size
         width = len(FIELDS) * self.n  # every field (n values each), then dr and ddr (3 each)
-        out = np.empty((N, width + 6))
-        for start in range(0, N, CHUNK):
-            stop = min(start + CHUNK, N)
-            self._evaluate_chunk(s_grid[start:stop], out[start:stop])
+        out = self._grid(s_grid)
         out.flags.writeable = False
         s_grid.flags.writeable = False
         per_field = out[:, :width].reshape(N, len(FIELDS), self.n)  # DM columns: the s points
@@ -301,27 +340,10 @@ class PathDynamics:
         tool = {"dr": out[:, width : width + 3], "ddr": out[:, width + 3 :]}
         return Coefficients(s=s_grid, **tool, **arrays)
 
-    def _evaluate_chunk(self, s: np.ndarray, out: np.ndarray) -> None:
-        """At most CHUNK points into the rows of ``out``, by a map over a power of two of
-        points (padded with the last s): mapping over every new grid size cost more than the
-        evaluation (55 ms for 9001 points, a 7-axis arm)."""
-        size = min(CHUNK, 1 << (s.size - 1).bit_length())
-        if size not in self._mapped:
-            self._mapped[size] = self._numeric.map(size)
-        if size != s.size:
-            padded = np.empty((size, out.shape[1]))
-            self._run(size, np.r_[s, np.full(size - s.size, s[-1])], padded)
-            out[:] = padded[: s.size]
-        else:
-            self._run(size, np.ascontiguousarray(s), out)
-
-    def _run(self, size: int, s: np.ndarray, out: np.ndarray) -> None:
-        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
-        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
-        buffer, run = self._mapped[size].buffer()
-        buffer.set_arg(0, memoryview(s))
-        buffer.set_res(0, memoryview(out))
-        run()
+    def mass_matrix(self, s_grid) -> np.ndarray:
+        """M(q(s)) on the grid, shape (len(s), n, n) (compiled with the coefficients)."""
+        s_grid = np.array(s_grid, dtype=float).ravel()
+        return self._mass(s_grid).reshape(s_grid.size, self.n, self.n).transpose(0, 2, 1)
 
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""
@@ -344,9 +366,7 @@ def check_model_on_path(dyn: PathDynamics, grid: np.ndarray | None = None) -> No
                 f"not a number at s = {grid[bad[0]]:.4f}: an expression of M or G undefined "
                 "there?"
             )
-    M = ca.substitute(rob.M_fun(rob.q), rob.q, dyn.q_expr)
-    values = np.asarray(ca.Function("M_path", [dyn.s], [ca.vec(M)]).map(grid.size)(grid))
-    mats = values.T.reshape(grid.size, dyn.n, dyn.n)
+    mats = dyn.mass_matrix(grid)
     eig = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))
     # relative to the largest: a singular M (an eigenvalue at rounding level) is refused too
     bad = np.flatnonzero(~(eig[:, 0] > 1e-9 * np.abs(eig).max(axis=1)))

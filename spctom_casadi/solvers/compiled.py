@@ -168,19 +168,22 @@ def check_mode(mode) -> None:
         raise ValueError(f"compile must be 'auto', True or False, got {mode!r}")
 
 
-def compiled_function(fn: ca.Function, description: str, mode="auto") -> tuple[ca.Function, str]:
-    """``fn`` as compiled code from the cache (or compiled now / in the background, per
-    ``mode``), else ``fn`` itself on the virtual machine; and which of the two it is."""
+def compiled_functions(
+    fns: list[ca.Function], description: str, mode="auto"
+) -> tuple[list[ca.Function], str]:
+    """``fns`` as compiled code from the cache, all in one library (or compiled now / in the
+    background, per ``mode``), else ``fns`` themselves on the virtual machine; and which of
+    the two it is."""
     check_mode(mode)
     if mode is False or disabled():
-        return fn, VM
-    key = library_key(description, fn)
+        return fns, VM
+    key = library_key(description, "\0".join(fn.serialize() for fn in fns))
     lib = cached_library(key)
     if lib is None and (mode is True or seen_before(key)):
-        lib = build_library([fn], key, background=(mode == "auto"))
+        lib = build_library(fns, key, background=(mode == "auto"))
     if lib is None:
-        return fn, VM
-    return ca.external(fn.name(), str(lib)), COMPILED
+        return fns, VM
+    return [ca.external(fn.name(), str(lib)) for fn in fns], COMPILED
 
 
 class NlpSource:
