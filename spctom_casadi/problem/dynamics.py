@@ -7,11 +7,16 @@ Torque (2.37-2.41) and jerk (2.31-2.36, misprints corrected in docs/method.md#pa
     A = M q',  B = M q'' + C(q', q'),  Cg = G,  a = A,  b = dA/ds + 2 B,  c = dB/ds,  d = dG/ds
 
 q(s) comes from the robot's IK of r(s); q', q'', q''' and the total s-derivatives are exact,
-by algorithmic differentiation of CasADi expressions in s. Numeric work on a grid goes
-through one mapped Function with all fields stacked in one output
-(:meth:`PathDynamics.evaluate`), as compiled C from the user's cache when there is one
-(:mod:`spctom_casadi.solvers.compiled`; ~25x faster than the virtual machine on a 6-axis
-arm).
+by algorithmic differentiation of CasADi expressions in s. A, B and G come from M, the
+Christoffel symbols and G (the TOML robots' closed forms), or, for a robot with a recursive
+inverse dynamics (a URDF chain's Newton-Euler, :mod:`spctom_casadi.model.rnea`), as
+A = ID(q, 0, q') and B = ID(q, q', q'') without gravity and G = ID(q, 0, 0): expressions
+that grow as O(n), not with M's chain Jacobians and the Christoffels (a 7-axis arm's
+fields: 5300 SX operations against 72000), with one forward sweep along s for dA/ds, dB/ds
+and dG/ds. Numeric work on a grid goes through one mapped Function with all fields stacked
+in one output (:meth:`PathDynamics.evaluate`, in chunks of a fixed size), as compiled C from
+the user's cache when there is one (:mod:`spctom_casadi.solvers.compiled`; ~40x faster than
+the virtual machine on a 7-axis arm).
 """
 
 from __future__ import annotations
@@ -28,9 +33,10 @@ from spctom_casadi.model.joint_limits import POSITION_GRID, check_positions
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
-from spctom_casadi.solvers.compiled import compiled_function
+from spctom_casadi.solvers.compiled import compiled_functions
 
 MEMO_GRIDS = 4  # grids remembered by PathDynamics.evaluate
+CHUNK = 1024  # points per mapped call of PathDynamics.evaluate (a power of two)
 FIELDS = ("q", "dq", "ddq", "dddq", "A", "B", "Cg", "a", "b", "c", "d", "Fc", "Fv", "dFv")
 
 
@@ -85,6 +91,44 @@ class Coefficients:
             + self.Fv * sdd
             + self.dFv * sd**2
         )
+
+
+class _OnGrid:
+    """A CasADi Function of one s with one dense column output, evaluated on a grid of s into
+    a numpy array (len(s), width), by maps over chunks of CHUNK points (the last padded to a
+    power of two with its last s): CasADi's ``map(N)`` of a compiled Function costs O(N) to
+    build, more than the evaluation (55 ms for 9001 points, a 7-axis arm), and every new
+    grid size paid it."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn, self.width = fn, fn.size1_out(0)
+        self._mapped: dict[int, ca.Function] = {}
+
+    def __call__(self, s_grid: np.ndarray) -> np.ndarray:
+        out = np.empty((s_grid.size, self.width))
+        for start in range(0, s_grid.size, CHUNK):
+            stop = min(start + CHUNK, s_grid.size)
+            self._chunk(s_grid[start:stop], out[start:stop])
+        return out
+
+    def _chunk(self, s: np.ndarray, out: np.ndarray) -> None:
+        size = min(CHUNK, 1 << (s.size - 1).bit_length())
+        if size not in self._mapped:
+            self._mapped[size] = self.fn.map(size)
+        if size != s.size:
+            padded = np.empty((size, self.width))
+            self._run(size, np.r_[s, np.full(size - s.size, s[-1])], padded)
+            out[:] = padded[: s.size]
+        else:
+            self._run(size, np.ascontiguousarray(s), out)
+
+    def _run(self, size: int, s: np.ndarray, out: np.ndarray) -> None:
+        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
+        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
+        buffer, run = self._mapped[size].buffer()
+        buffer.set_arg(0, memoryview(s))
+        buffer.set_res(0, memoryview(out))
+        run()
 
 
 class PathDynamics:
@@ -143,8 +187,12 @@ class PathDynamics:
         outputs = self.function.call([self.s])
         stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.densify(ca.vertcat(*outputs))])
         description = f"dyn_{robot.name}_{path.name}_{self.branch}_{plan_friction}"
-        self._numeric, self.code = compiled_function(stacked, description, compile)
-        self._mapped: dict[int, ca.Function] = {}
+        # M(q(s)) for the model check, in the same library (one gcc, one file)
+        M = ca.substitute(robot.M_fun(robot.q), robot.q, self.q_expr)
+        mass = ca.Function("mass_on_path", [self.s], [ca.densify(ca.vec(M))])
+        functions, self.code = compiled_functions([stacked, mass], description, compile)
+        self._numeric = functions[0]
+        self._grid, self._mass = _OnGrid(functions[0]), _OnGrid(functions[1])
         self._memo: OrderedDict[int, Coefficients] = OrderedDict()
         self._check_joint_rates(max_joint_rate)
         check_model_on_path(self)
@@ -178,19 +226,33 @@ class PathDynamics:
         return ca.vec(self.robot.inverse_kinematics(r, self.branch, root))
 
     def _expressions(self, q: ca.SX) -> list[ca.SX]:
-        s, rob = self.s, self.robot
+        s, n = self.s, self.n
         dq = ca.jacobian(q, s)
         ddq = ca.jacobian(dq, s)
         dddq = ca.jacobian(ddq, s)
+        A, B, G = self._torque_terms(q, dq, ddq)
+        # the total s-derivatives, in one forward sweep along s for all three
+        dA, dB, dG = ca.vertsplit(ca.jacobian(ca.vertcat(A, B, G), s), [0, n, 2 * n, 3 * n])
+        fc, fv = self._friction()
+        friction = [fc * ca.sign(dq), fv * dq, fv * ddq]
+        return [q, dq, ddq, dddq, A, B, G, A, dA + 2 * B, dB, dG, *friction]
+
+    def _torque_terms(self, q: ca.SX, dq: ca.SX, ddq: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """A = M q', B = M q'' + C(q', q'), Cg = G (2.39-2.41).
+
+        By the robot's recursive inverse dynamics when it has one (a URDF chain's Newton-Euler,
+        O(n): A = ID(q, 0, q'), B = ID(q, q', q'') without gravity, G = ID(q, 0, 0)), else from
+        M, the Christoffel symbols and G, the model's definition (the TOML robots: a few
+        closed-form entries, cheaper than any recursion).
+        """
+        rob = self.robot
+        if rob.rnea_fun is not None:
+            A, _ = rob.rnea_fun.call([q, ca.SX.zeros(self.n), dq])
+            B, G = rob.rnea_fun.call([q, dq, ddq])
+            return A, B, G
         M = ca.substitute(rob.M_fun(rob.q), rob.q, q)
         G = ca.substitute(rob.G_fun(rob.q), rob.q, q)
-        A = ca.mtimes(M, dq)
-        B = ca.mtimes(M, ddq) + rob.coriolis(q, dq, dq)
-        b = ca.jacobian(A, s) + 2 * B
-        c = ca.jacobian(B, s)
-        d = ca.jacobian(G, s)
-        fc, fv = self._friction()
-        return [q, dq, ddq, dddq, A, B, G, A, b, c, d, fc * ca.sign(dq), fv * dq, fv * ddq]
+        return ca.mtimes(M, dq), ca.mtimes(M, ddq) + rob.coriolis(q, dq, dq), G
 
     def _tool_velocity(self) -> ca.SX:
         """dr/ds of the tool point (the tool-speed rows): the Cartesian path's r(s), a joint
@@ -269,22 +331,19 @@ class PathDynamics:
 
     def _evaluate(self, s_grid: np.ndarray) -> Coefficients:
         N = s_grid.size
-        if N not in self._mapped:
-            self._mapped[N] = self._numeric.map(N)
-        # Through CasADi's buffer interface, straight into numpy memory: converting the DM
-        # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
         width = len(FIELDS) * self.n  # every field (n values each), then dr and ddr (3 each)
-        out = np.empty((N, width + 6))
-        buffer, run = self._mapped[N].buffer()
-        buffer.set_arg(0, memoryview(s_grid))
-        buffer.set_res(0, memoryview(out))
-        run()
+        out = self._grid(s_grid)
         out.flags.writeable = False
         s_grid.flags.writeable = False
         per_field = out[:, :width].reshape(N, len(FIELDS), self.n)  # DM columns: the s points
         arrays = {k: per_field[:, i] for i, k in enumerate(FIELDS)}
         tool = {"dr": out[:, width : width + 3], "ddr": out[:, width + 3 :]}
         return Coefficients(s=s_grid, **tool, **arrays)
+
+    def mass_matrix(self, s_grid) -> np.ndarray:
+        """M(q(s)) on the grid, shape (len(s), n, n) (compiled with the coefficients)."""
+        s_grid = np.array(s_grid, dtype=float).ravel()
+        return self._mass(s_grid).reshape(s_grid.size, self.n, self.n).transpose(0, 2, 1)
 
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""
@@ -307,9 +366,7 @@ def check_model_on_path(dyn: PathDynamics, grid: np.ndarray | None = None) -> No
                 f"not a number at s = {grid[bad[0]]:.4f}: an expression of M or G undefined "
                 "there?"
             )
-    M = ca.substitute(rob.M_fun(rob.q), rob.q, dyn.q_expr)
-    values = np.asarray(ca.Function("M_path", [dyn.s], [ca.vec(M)]).map(grid.size)(grid))
-    mats = values.T.reshape(grid.size, dyn.n, dyn.n)
+    mats = dyn.mass_matrix(grid)
     eig = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))
     # relative to the largest: a singular M (an eigenvalue at rounding level) is refused too
     bad = np.flatnonzero(~(eig[:, 0] > 1e-9 * np.abs(eig).max(axis=1)))

@@ -1,10 +1,10 @@
 """Compiled C code of CasADi Functions (the NLP's, the path dynamics'), cached as libraries.
 
 The CasADi virtual machine spends most of an Ipopt iteration of the elbow NLP (N = 200) in the
-constraint Jacobian and the Hessian of the Lagrangian, and ~0.3 ms per s-point in the exact
-path coefficients of a 6-axis arm; the same Functions generated as C and compiled are 3-5x
-(NLP) and ~25x (coefficients) faster (benchmarks/bench_speed.py). Compiling costs seconds (gcc
-on 0.4-6 MB of C), so a library is built once and kept in a user cache folder,
+constraint Jacobian and the Hessian of the Lagrangian, and 40-100 us per s-point in the exact
+path coefficients of a 6- or 7-axis arm; the same Functions generated as C and compiled are
+3-5x (NLP) and 15-50x (coefficients) faster (benchmarks/bench_speed.py). Compiling costs
+seconds (gcc on 0.4-6 MB of C), so a library is built once and kept in a user cache folder,
 ``$XDG_CACHE_HOME/spctom_casadi`` (else ``~/.cache/spctom_casadi``), named by a key that
 hashes everything that defines the generated code: the caller's description (robot, path, N,
 limit kinds, the source of the code that assembles the NLP), the serialized CasADi Function
@@ -168,19 +168,22 @@ def check_mode(mode) -> None:
         raise ValueError(f"compile must be 'auto', True or False, got {mode!r}")
 
 
-def compiled_function(fn: ca.Function, description: str, mode="auto") -> tuple[ca.Function, str]:
-    """``fn`` as compiled code from the cache (or compiled now / in the background, per
-    ``mode``), else ``fn`` itself on the virtual machine; and which of the two it is."""
+def compiled_functions(
+    fns: list[ca.Function], description: str, mode="auto"
+) -> tuple[list[ca.Function], str]:
+    """``fns`` as compiled code from the cache, all in one library (or compiled now / in the
+    background, per ``mode``), else ``fns`` themselves on the virtual machine; and which of
+    the two it is."""
     check_mode(mode)
     if mode is False or disabled():
-        return fn, VM
-    key = library_key(description, fn)
+        return fns, VM
+    key = library_key(description, "\0".join(fn.serialize() for fn in fns))
     lib = cached_library(key)
     if lib is None and (mode is True or seen_before(key)):
-        lib = build_library([fn], key, background=(mode == "auto"))
+        lib = build_library(fns, key, background=(mode == "auto"))
     if lib is None:
-        return fn, VM
-    return ca.external(fn.name(), str(lib)), COMPILED
+        return fns, VM
+    return [ca.external(fn.name(), str(lib)) for fn in fns], COMPILED
 
 
 class NlpSource:

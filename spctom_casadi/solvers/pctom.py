@@ -10,6 +10,7 @@ Each interval carries 4n linear rows in (x_i, u_i): the torque (2.42) at both of
     T_min <= A_i u + B_i x_i + Cg_i <= T_max                                   (start, s_i)
     T_min <= (A_{i+1} + 2 ds B_{i+1}) u + B_{i+1} x_i + Cg_{i+1} <= T_max       (end, s_{i+1})
 
+(a row that bounds x alone, such as a joint velocity, once per node: :func:`_interval_rows`),
 so both one-sided torques at every node obey the limits exactly; between the nodes the torque
 A(s) u + B(s) x(s) + Cg(s) is smooth and bulges past the chord by O(ds^2) only. The dense check
 of :meth:`Trajectory.certified` measures it (well inside its 0.1 % tolerance on the thesis's
@@ -77,13 +78,21 @@ class PctomInfo(SolverInfo):
 
 
 def _interval_rows(rows: Rows, ds: float):
-    """Rows (P, Q, R) of shape (N, 2r) in (x_i, u_i): every second-order row (torque, joint
-    velocity and acceleration) at the start and the end of each step."""
+    """Rows (P, Q, R) of shape (N, r') in (x_i, u_i) and their bounds (lo, hi): every
+    second-order row (torque, joint velocity and acceleration) at the start and the end of
+    each step.
+
+    A row with P = 0 at every node (joint velocity, tool speed) bounds x alone: at the end of
+    step i it is the same row at the start of step i + 1, on x_{i+1} <= c_{i+1}, which K_{i+1}
+    already meets (and at the last node x_N = 0, the static check's case). Its end copy is
+    left out: exact, and the pairs of :func:`curves.rows_z` are the cost (O(r'^2) a step).
+    """
     A, B, C = linear_in_x(rows)
-    P = np.hstack([A[:-1], A[1:] + 2 * ds * B[1:]])
-    Q = np.hstack([B[:-1], B[1:]])
-    R = np.hstack([C[:-1], C[1:]])
-    return P, Q, R
+    ends = ~np.all(A == 0, axis=0)  # rows whose end copy is not a start row of the next step
+    P = np.hstack([A[:-1], (A[1:] + 2 * ds * B[1:])[:, ends]])
+    Q = np.hstack([B[:-1], B[1:, ends]])
+    R = np.hstack([C[:-1], C[1:, ends]])
+    return P, Q, R, np.r_[rows.lo, rows.lo[ends]], np.r_[rows.hi, rows.hi[ends]]
 
 
 def _u_lines(P, Q, R, lo, hi):
@@ -96,12 +105,19 @@ def _u_lines(P, Q, R, lo, hi):
     return k, l0, h0
 
 
-def _backward_lines(P, Q, R, lo, hi, ds: float):
-    """X_i (no bound from K_{i+1} above) and the lines c_i <= alpha c_{i+1} + beta (N, 2n).
+def _bounding_u(k, l0, h0) -> np.ndarray:
+    """The row columns that bound u somewhere on the grid (a joint velocity row at the step's
+    start, P = 0, never does: it bounds x alone, through X_i): the only ones the sequential
+    passes need."""
+    return ~np.all(np.isneginf(l0) & np.isposinf(h0), axis=0)
+
+
+def _backward_lines(P, Q, R, lo, hi, ds: float, lines):
+    """X_i (no bound from K_{i+1} above) and the lines c_i <= alpha c_{i+1} + beta (N, r).
 
     X_i: the x-interval of the rows plus 0 <= x + 2 ds u (curves.rows_z with the step row
     appended, upper end +inf). The lines pair the step row's upper end, u <= (c - x) / (2 ds),
-    with every lower bound on u: l0 - k x <= (c - x) / (2 ds).
+    with every lower bound on u (``lines``, :func:`_u_lines`): l0 - k x <= (c - x) / (2 ds).
     """
     N = P.shape[0]
     one = np.ones((N, 1))
@@ -109,7 +125,7 @@ def _backward_lines(P, Q, R, lo, hi, ds: float):
     loz = np.hstack([np.broadcast_to(lo, P.shape), 0 * one])
     hiz = np.hstack([np.broadcast_to(hi, P.shape), np.inf * one])
     x_lo, X = curves.rows_z(Pz, Qz, Rz, loz, hiz)
-    k, l0, _ = _u_lines(P, Q, R, lo, hi)
+    k, l0, _ = lines
     g = 1.0 / (2 * ds) - k
     with np.errstate(divide="ignore", invalid="ignore"):
         alpha = np.where(g > 0, 1.0 / (2 * ds * g), 0.0)
@@ -136,21 +152,24 @@ def _forward(k, l0, h0, c, ds: float):
     """x_0 = 0, u_i = the largest admissible u keeping x_{i+1} <= c_{i+1}; returns (x, u, gap).
 
     gap: the worst excess of the lower bound on u over the chosen u (> 0 only by round-off,
-    as x_i lies in K_i). Lists for speed, as in :func:`_backward`.
+    as x_i lies in K_i), computed for all steps at once after the sequential pass, which
+    needs the upper bounds only. Lists for speed, as in :func:`_backward`.
     """
     N = k.shape[0]
     x = [0.0] * (N + 1)
-    kl, ll, hl, cl = k.tolist(), l0.tolist(), h0.tolist(), c.tolist()
-    gap, w = 0.0, 2 * ds
+    kl, hl, cl = k.tolist(), h0.tolist(), c.tolist()
+    w = 2 * ds
     for i in range(N):
         xi = x[i]
         up = min(
             min([h - kk * xi for h, kk in zip(hl[i], kl[i], strict=True)]), (cl[i + 1] - xi) / w
         )
-        down = max(max([lo - kk * xi for lo, kk in zip(ll[i], kl[i], strict=True)]), -xi / w)
-        gap = max(gap, down - up)
         x[i + 1] = min(max(xi + w * up, 0.0), cl[i + 1])
     x = np.array(x)
+    xs = x[:-1, None]
+    up = np.minimum(np.min(h0 - k * xs, axis=1), (c[1:] - x[:-1]) / w)
+    down = np.maximum(np.max(l0 - k * xs, axis=1), -x[:-1] / w)
+    gap = float(max(0.0, np.max(down - up)))
     return x, np.diff(x) / w, gap  # u from x keeps x exactly linear in s on each step
 
 
@@ -237,11 +256,12 @@ def plan_pctom(
     _check_static(s, rows)
     vlc = curves.vlc_rows(rows)
     _check_vlc(s, vlc)
-    P, Q, R = _interval_rows(rows, ds)
-    lo2, hi2 = np.tile(rows.lo, 2), np.tile(rows.hi, 2)  # both step ends
-    _, X, alpha, beta = _backward_lines(P, Q, R, lo2, hi2, ds)
-    c = _backward(X, alpha, beta)
+    P, Q, R, lo2, hi2 = _interval_rows(rows, ds)  # both step ends
     lines = _u_lines(P, Q, R, lo2, hi2)
+    _, X, alpha, beta = _backward_lines(P, Q, R, lo2, hi2, ds, lines)
+    bounding = _bounding_u(*lines)
+    lines = tuple(v[:, bounding] for v in lines)
+    c = _backward(X, alpha[:, bounding], beta[:, bounding])
     x, u, gap = _forward(*lines, c, ds)
     sd = np.sqrt(x)
     _check_vlc(s, vlc, sd)
