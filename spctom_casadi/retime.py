@@ -130,6 +130,7 @@ def slowed_to(traj: Trajectory, duration: float) -> Trajectory:
         if isinstance(traj.info, RetimeInfo)
         else RetimeInfo(traj.info, T, time_scale=alpha),
         sdd_jumps=traj.sdd_jumps,
+        sdddd=None if traj.sdddd is None else traj.sdddd * alpha**4,
     )
     return slow.certified()
 

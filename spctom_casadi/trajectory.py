@@ -1,13 +1,18 @@
 """Trajectory: the one result type of every solver.
 
-A trajectory is piecewise cubic in time: on interval i (``t_i <= t < t_{i+1}``)
+A trajectory is piecewise polynomial in time: on interval i (``t_i <= t < t_{i+1}``)
 
-    s(t) = s_i + sd_i tau + sdd_i tau^2 / 2 + sddd_i tau^3 / 6,     tau = t - t_i,
+    s(t) = s_i + sd_i tau + sdd_i tau^2 / 2 + sddd_i tau^3 / 6 + sdddd_i tau^4 / 24,
 
-the exact solution of the triple integrator with a constant pseudo-jerk (A-8..A-10). A PCTOM
-(bang-bang in sdd) is the special case sddd = 0 with sdd jumping at the nodes, so ``sdd`` holds
-the value at the *start* of each interval. Everything else (q, qd, qdd, torques, torque rates)
-is derived from s(t) through the exact path coefficients of :class:`PathDynamics`.
+tau = t - t_i: the exact solution of the triple integrator with a constant pseudo-jerk
+(A-8..A-10) where ``sdddd`` is None (every solver but one: a cubic per interval), and of the
+quadruple integrator with a constant pseudo-snap where it is given (the Ipopt transcription's
+``control="linear"``: a pseudo-jerk linear in each interval and continuous at the nodes, so s
+is quartic). A PCTOM (bang-bang in sdd) is the special case sddd = 0 with sdd jumping at the
+nodes, so ``sdd`` and ``sddd`` hold the values at the *start* of each interval. One method,
+:meth:`Trajectory.piece`, evaluates the polynomial of an interval; everything else calls it.
+The joint quantities (q, qd, qdd, torques, torque rates) are derived from s(t) through the
+exact path coefficients of :class:`PathDynamics`.
 
 Certification: :meth:`Trajectory.check` resamples densely (every interval at
 :data:`DENSE_PER_INTERVAL` + 1 points from its start to its end, so both one-sided limits at
@@ -94,7 +99,11 @@ class Samples:
 @dataclass
 class Trajectory:
     """A rest-to-rest motion along ``dynamics.path``: nodes t, s, sd (N+1) and, per interval,
-    the starting pseudo-acceleration sdd and the constant pseudo-jerk sddd (N each).
+    the starting pseudo-acceleration sdd and pseudo-jerk sddd (N each).
+
+    ``sdddd``: None (the pseudo-jerk is constant on each interval and may jump at the nodes),
+    or the constant pseudo-snap of each interval (N): the pseudo-jerk is then linear in each
+    interval, and the certificate asks it to join at the nodes as s, sd and sdd do.
 
     ``sdd_jumps``: where the method lets sdd jump (the certificate then does not ask sdd to
     join): "none" (ipopt, quintic: sdd continuous, 0 at both ends), "ends" (the FTM: from and
@@ -115,6 +124,7 @@ class Trajectory:
     info: Any = field(default_factory=dict)
     check_result: Check | None = None
     sdd_jumps: str = "none"
+    sdddd: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.t, self.s, self.sd = (np.asarray(x, float).ravel() for x in (self.t, self.s, self.sd))
@@ -125,6 +135,10 @@ class Trajectory:
             raise ValueError("t, s, sd need N+1 >= 2 entries each")
         if self.sdd.size != N or self.sddd.size != N:
             raise ValueError("sdd and sddd need one entry per interval (N)")
+        if self.sdddd is not None:
+            self.sdddd = np.asarray(self.sdddd, float).ravel()
+            if self.sdddd.size != N:
+                raise ValueError("sdddd needs one entry per interval (N)")
         if np.any(np.diff(self.t) <= 0):
             raise ValueError("the time grid must increase strictly")
         if self.sdd_jumps not in SDD_JUMPS:
@@ -135,16 +149,28 @@ class Trajectory:
         return float(self.t[-1] - self.t[0])
 
     def state(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(s, sd, sdd, sddd) at times t, evaluating each interval's cubic exactly."""
+        """(s, sd, sdd, sddd) at times t, evaluating each interval's polynomial exactly."""
         t = np.clip(np.asarray(t, float).ravel(), self.t[0], self.t[-1])
         i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, self.t.size - 2)
         return self._on_interval(i, t - self.t[i])
 
+    @property
+    def snap(self) -> np.ndarray:
+        """The pseudo-snap of each interval (zeros for a piecewise-constant pseudo-jerk)."""
+        return np.zeros(self.sdd.size) if self.sdddd is None else self.sdddd
+
+    def piece(self, i, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(s, sd, sdd, sddd) of interval i's own polynomial at tau after its start, tau
+        unclipped (past either end it is the polynomial extended): the exact solution of the
+        triple (quadruple) integrator, A-8..A-10 with the snap term."""
+        s0, sd0, a, j, v = self.s[i], self.sd[i], self.sdd[i], self.sddd[i], self.snap[i]
+        s = s0 + tau * (sd0 + tau * (a / 2 + tau * (j / 6 + tau * v / 24)))
+        sd = sd0 + tau * (a + tau * (j / 2 + tau * v / 6))
+        return s, sd, a + tau * (j + tau * v / 2), j + v * tau
+
     def _on_interval(self, i, tau):
-        j, a = self.sddd[i], self.sdd[i]
-        s = self.s[i] + self.sd[i] * tau + a * tau**2 / 2 + j * tau**3 / 6
-        sd = self.sd[i] + a * tau + j * tau**2 / 2
-        return np.clip(s, 0.0, 1.0), sd, a + j * tau, j
+        s, sd, sdd, sddd = self.piece(i, tau)
+        return np.clip(s, 0.0, 1.0), sd, sdd, sddd
 
     def sample(self, t) -> Samples:
         """Everything at times t (one mapped coefficient evaluation)."""
@@ -204,11 +230,9 @@ class Trajectory:
         self.check_result = Check(ratios, t_worst, d.t.size, tolerance, defects)
         return self.check_result
 
-    def node_ends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(s, sd, sdd) of each interval's cubic at its own end (unclipped), shape (N,)."""
-        h, j, a = np.diff(self.t), self.sddd, self.sdd
-        s = self.s[:-1] + self.sd[:-1] * h + a * h**2 / 2 + j * h**3 / 6
-        return s, self.sd[:-1] + a * h + j * h**2 / 2, a + j * h
+    def node_ends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(s, sd, sdd, sddd) of each interval's polynomial at its own end (unclipped), (N,)."""
+        return self.piece(np.arange(self.t.size - 1), np.diff(self.t))
 
     def motion_defects(self, tolerance: float = TOLERANCE) -> list[str]:
         """What keeps the pieces from being a rest-to-rest motion along s in [0, 1].
@@ -218,11 +242,12 @@ class Trajectory:
         scale the limits are; the mean-jerk quintic, 50 intervals, joins to 1.3e-4):
 
         - the time grid increases strictly;
-        - the pieces join: every interval's cubic, evaluated at its end, gives the next
-          node's s and sd, and its sdd unless sdd may jump there (:attr:`sdd_jumps`);
+        - the pieces join: every interval's polynomial, evaluated at its end, gives the next
+          node's s and sd, its sdd unless sdd may jump there (:attr:`sdd_jumps`), and its
+          sddd where the pseudo-jerk is piecewise linear (``sdddd`` given: continuous);
         - the ends: s = 0, sd = 0 at the first node; s = 1, sd = 0 at the end of the last
-          cubic; sdd = 0 at both unless the method jumps there;
-        - sd >= 0 everywhere (hence s monotone): at the nodes and at each cubic's minimum of
+          piece; sdd = 0 at both unless the method jumps there;
+        - sd >= 0 everywhere (hence s monotone): at the nodes and at each piece's minima of
           sd inside its interval.
         """
         if np.any(np.diff(self.t) <= 0):
@@ -232,6 +257,7 @@ class Trajectory:
             "s": 1.0,
             "sd": max(float(np.max(np.abs(self.sd))), 1e-300),
             "sdd": max(float(np.max(np.abs(np.r_[self.sdd, ends[2]]))), 1e-300),
+            "sddd": max(float(np.max(np.abs(np.r_[self.sddd, ends[3]]))), 1e-300),
         }
         free = _sdd_free_nodes(self.sdd_jumps, self.t.size)
         out = self._join_defects(ends, scale, free, tolerance)
@@ -242,10 +268,13 @@ class Trajectory:
         return out
 
     def _join_defects(self, ends, scale: dict, free: np.ndarray, tolerance: float) -> list[str]:
-        """The first node where each of s, sd (and sdd where it may not jump) fails to join."""
-        s1, sd1, sdd1 = ends
+        """The first node where each of s, sd (sdd where it may not jump, sddd where it is
+        piecewise linear) fails to join."""
+        s1, sd1, sdd1, sddd1 = ends
         gaps = {"s": s1 - self.s[1:], "sd": sd1 - self.sd[1:]}
         gaps["sdd"] = np.r_[np.where(free[1:-1], 0.0, sdd1[:-1] - self.sdd[1:]), 0.0]
+        if self.sdddd is not None:
+            gaps["sddd"] = np.r_[sddd1[:-1] - self.sddd[1:], 0.0]
         out = []
         for name, gap in gaps.items():
             bad = np.flatnonzero(np.abs(gap) > tolerance * scale[name])
@@ -276,13 +305,16 @@ class Trajectory:
         ]
 
     def _sd_minima(self) -> np.ndarray:
-        """Per interval, the smallest sd of its cubic (a quadratic in tau) on [0, h]."""
-        h, a, j = np.diff(self.t), self.sdd, self.sddd
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tau = np.where(j > 0, -a / j, 0.0)  # the vertex of a convex sd(tau)
-        inside = (tau > 0) & (tau < h)
-        vertex = np.where(inside, self.sd[:-1] + a * tau + j * tau**2 / 2, np.inf)
-        return np.minimum(np.minimum(self.sd[:-1], self.node_ends()[1]), vertex)
+        """Per interval, the smallest sd of its piece on [0, h]: at an end or where sdd (a
+        quadratic in tau, ``v/2 tau^2 + j tau + a``) vanishes inside the interval."""
+        h, a, j, v = np.diff(self.t), self.sdd, self.sddd, self.snap
+        i = np.arange(h.size)
+        lowest = np.minimum(self.sd[:-1], self.node_ends()[1])
+        for tau in _quadratic_roots(v / 2, j, a):
+            inside = (tau > 0) & (tau < h)
+            sd = self.piece(i, np.where(inside, tau, 0.0))[1]
+            lowest = np.minimum(lowest, np.where(inside, sd, np.inf))
+        return lowest
 
     def certified(self, tolerance: float = TOLERANCE) -> Trajectory:
         """Check densely; raise PlanningError (status error) if the pieces are not a
@@ -329,6 +361,7 @@ class Trajectory:
             "check_samples": c.samples,
             "intervals": int(self.t.size - 1),
             "sdd_jumps": self.sdd_jumps,
+            "pseudo_jerk": "constant" if self.sdddd is None else "linear",
             **_jsonable(self.info),
         }
 
@@ -363,6 +396,7 @@ class Trajectory:
             sd=self.sd,
             sdd=self.sdd,
             sddd=self.sddd,
+            **({} if self.sdddd is None else {"sdddd": self.sdddd}),
             method=self.method,
             status=str(self.status),
             sdd_jumps=self.sdd_jumps,
@@ -386,6 +420,7 @@ class Trajectory:
             Status(str(z["status"])),
             _typed_info(json.loads(str(z["info"])), str(z.get("info_type", ""))),
             sdd_jumps=str(z["sdd_jumps"]) if "sdd_jumps" in z else "none",
+            sdddd=z.get("sdddd"),
         )
 
     def to_json(self, path) -> None:
@@ -400,6 +435,15 @@ def limited_values(d: Samples, limits: Limits):
         if kind.present(limits):
             values = getattr(d, kind.sampled)
             yield kind, values if values.ndim == 2 else values[:, None]
+
+
+def _quadratic_roots(A, B, C) -> tuple[np.ndarray, np.ndarray]:
+    """Both real roots of A x^2 + B x + C = 0, elementwise (NaN where none; one root where A
+    is 0), by the cancellation-free form q = -(B + sign(B) sqrt(B^2 - 4 A C)) / 2, roots q / A
+    and C / q (so a snap near 0 gives the cubic's vertex -C / B to round-off)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = -(B + np.where(B < 0, -1.0, 1.0) * np.sqrt(B**2 - 4 * A * C)) / 2
+        return q / A, C / q
 
 
 def _sdd_free_nodes(sdd_jumps: str, nodes: int) -> np.ndarray:

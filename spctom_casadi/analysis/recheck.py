@@ -4,8 +4,9 @@ The certificate (:meth:`~spctom_casadi.trajectory.Trajectory.check`) evaluates t
 rates through the path coefficients A, B, Cg, a, b, c, d (thesis 2.31-2.41). This module gets
 the same quantities by another route, as the foundation tests do:
 
-- q(t) = q(s(t)) from the joint path's *positions* only, s(t) from each interval's own cubic
-  (extended past its ends, so the one-sided values at the nodes keep central stencils);
+- q(t) = q(s(t)) from the joint path's *positions* only, s(t) from each interval's own
+  polynomial (:meth:`Trajectory.piece`, extended past its ends, so the one-sided values at
+  the nodes keep central stencils);
 - joint velocity, acceleration and jerk by central differences in time with steps EPS and
   2 EPS, combined by Richardson extrapolation ((4 D(EPS) - D(2 EPS)) / 3: the EPS^2 error
   term cancels);
@@ -53,12 +54,7 @@ def quantities(traj: Trajectory, i, tau) -> dict[str, np.ndarray]:
     i, tau = np.atleast_1d(i), np.atleast_1d(np.asarray(tau, float))
     dyn = traj.dynamics
     tt = tau[:, None] + _OFFSETS * EPS
-    s = (
-        traj.s[i, None]
-        + traj.sd[i, None] * tt
-        + traj.sdd[i, None] * tt**2 / 2
-        + traj.sddd[i, None] * tt**3 / 6
-    )
+    s = traj.piece(i[:, None], tt)[0]
     path = ca.Function("q", [dyn.s], [dyn.q_expr]).map(s.size)
     q = np.asarray(path(s.ravel())).T.reshape(*s.shape, dyn.n)
     fine, coarse = _differences(q, 1), _differences(q, 2)
