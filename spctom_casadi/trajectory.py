@@ -230,6 +230,17 @@ class Trajectory:
         self.check_result = Check(ratios, t_worst, d.t.size, tolerance, defects)
         return self.check_result
 
+    def interval_ratios(self, per_interval: int = DENSE_PER_INTERVAL) -> np.ndarray:
+        """Per interval, the worst ratio of every limited quantity on the dense resampling of
+        :meth:`check` (its ``per_interval`` + 1 points from the interval's start to its end):
+        where a plan breaks its limits, for a back-off local to those intervals."""
+        d, m = self.dense(per_interval), per_interval + 1
+        worst = np.zeros((self.t.size - 1, m))
+        for kind, values in limited_values(d, self.limits):
+            r = limit_ratio(values, *kind.bounds(self.limits)).reshape(-1, m)
+            worst = np.fmax(worst, np.where(np.isnan(r), np.inf, r))
+        return worst.max(axis=1)
+
     def node_ends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(s, sd, sdd, sddd) of each interval's polynomial at its own end (unclipped), (N,)."""
         return self.piece(np.arange(self.t.size - 1), np.diff(self.t))

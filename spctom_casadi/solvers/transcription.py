@@ -46,11 +46,18 @@ from spctom_casadi.solvers.certify import (
     MAX_BACKOFFS,
     TOLERANCE,
     SolverInfo,
+    backed_off,
     certify_with_backoff,
 )
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.trajectory import Trajectory
 
+CONTROLS = ("linear", "constant")
+# Re-solves with a back-off local to the intervals whose dense check fails, before the
+# certificate's uniform back-off (which costs the whole motion the worst interval's excess).
+LOCAL_BACKOFFS = 3
+LOCAL_GAIN = 2.0
+STATES = {"constant": 3, "linear": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
 FAIL_STATUS = {
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
     "User_Requested_Stop": Status.INTERRUPTED,
@@ -65,6 +72,9 @@ class IpoptInfo(SolverInfo):
 
     intervals: int
     check_points: int
+    control: str = "constant"  # the pseudo-jerk: "linear" (continuous) or "constant"
+    local_backoffs: int = 0  # re-solves with a back-off on single intervals (last plan)
+    local_margin: float = 0.0  # the largest of those intervals' margins
     ipopt_status: str = ""
     ipopt_iterations: int = 0
     build_seconds: float = 0.0
@@ -174,29 +184,30 @@ def _row_matrices(co, limits: Limits, stack):
     return stack(*r2.coeffs), stack(*r3.coeffs)
 
 
-def _interval_function(K: ca.Function, r2: int, r3: int, fractions: np.ndarray) -> ca.Function:
-    """Defects and normalized row values of one interval (mapped over all N)."""
-    x0, x1 = ca.SX.sym("x0", 3), ca.SX.sym("x1", 3)
+def _interval_function(
+    K: ca.Function, r2: int, r3: int, fractions: np.ndarray, control: str = "linear"
+) -> ca.Function:
+    """Defects and normalized row values of one interval (mapped over all N).
+
+    ``control``: "constant", states (s, sd, sdd) and u the pseudo-jerk, whose rows are taken
+    at every fraction including the end (the jerk jumps at the nodes); "linear", states
+    (s, sd, sdd, sddd) and u the pseudo-snap, the jerk continuous, so its end row is the next
+    interval's start row (the last node's is :func:`_end_rows_function`)."""
+    nx = STATES[control]
+    x0, x1 = ca.SX.sym("x0", nx), ca.SX.sym("x1", nx)
     u, h = ca.SX.sym("u"), ca.SX.sym("h")
     mid2, rng2, mid3, rng3 = (
         ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))
     )
     second, third = [], []
     for k, f in enumerate(fractions):
-        s, sd, sdd = _advance(x0, u, f * h)
-        K2, K3 = K(s)
-        v2 = K2[:, 0] * sdd + K2[:, 1] * sd**2 + K2[:, 2] + K2[:, 3] * sd
-        v3 = (
-            K3[:, 0] * u
-            + K3[:, 1] * sd * sdd
-            + K3[:, 2] * sd**3
-            + K3[:, 3] * sd
-            + K3[:, 4] * sdd
-            + K3[:, 5] * sd**2
-        )
-        if k < len(fractions) - 1:  # second-order rows are continuous: end = next start
+        x = _advance(x0, u, f * h)
+        v2, v3 = _row_values(K, *x[:3], x[3] if nx == 4 else u)
+        interior = k < len(fractions) - 1  # continuous rows: end = next interval's start
+        if interior:
             second.append((2 * v2 - mid2) / rng2)
-        third.append((2 * v3 - mid3) / rng3)
+        if interior or control == "constant":
+            third.append((2 * v3 - mid3) / rng3)
     defect = ca.vertcat(*_advance(x0, u, h)) - x1
     return ca.Function(
         "interval",
@@ -205,19 +216,48 @@ def _interval_function(K: ca.Function, r2: int, r3: int, fractions: np.ndarray) 
     )
 
 
-def _advance(x, u, tau):
-    """Exact state of the triple integrator after time tau with constant jerk u."""
-    s, sd, sdd = x[0], x[1], x[2]
-    return (
-        s + sd * tau + sdd * tau**2 / 2 + u * tau**3 / 6,
-        sd + sdd * tau + u * tau**2 / 2,
-        sdd + u * tau,
+def _end_rows_function(K: ca.Function, r3: int) -> ca.Function:
+    """The third-order rows at the last node of the linear control (x = (s, sd, sdd, sddd))."""
+    x, mid3, rng3 = ca.SX.sym("x", 4), ca.SX.sym("mid3", r3), ca.SX.sym("rng3", r3)
+    v3 = _row_values(K, x[0], x[1], x[2], x[3])[1]
+    return ca.Function("end_rows", [x, mid3, rng3], [(2 * v3 - mid3) / rng3])
+
+
+def _row_values(K: ca.Function, s, sd, sdd, sddd):
+    """The second- and third-order row values at one state (constraints.py's row forms
+    ``P sdd + Q sd^2 + R + S sd`` and ``a sddd + b sd sdd + c sd^3 + d sd + e sdd + f sd^2``,
+    thesis 2.31 and 2.37-2.41)."""
+    K2, K3 = K(s)
+    v2 = K2[:, 0] * sdd + K2[:, 1] * sd**2 + K2[:, 2] + K2[:, 3] * sd
+    v3 = (
+        K3[:, 0] * sddd
+        + K3[:, 1] * sd * sdd
+        + K3[:, 2] * sd**3
+        + K3[:, 3] * sd
+        + K3[:, 4] * sdd
+        + K3[:, 5] * sd**2
     )
+    return v2, v3
+
+
+def _advance(x, u, tau) -> list:
+    """Exact state of the chain of integrators after time tau with its last derivative u
+    constant (the triple integrator 2.61 for 3 states, the quadruple one for 4): component k
+    is ``sum_m x_m tau^(m-k) / (m-k)! + u tau^(n-k) / (n-k)!`` (m from k to n - 1)."""
+    n = x.numel()
+    coeffs = [x[m] for m in range(n)] + [u]
+    out = []
+    for k in range(n):  # Horner: c_k + tau (c_k+1 + tau / 2 (c_k+2 + ...))
+        value = coeffs[n]
+        for j in range(n - k - 1, -1, -1):
+            value = coeffs[k + j] + tau * value / (j + 1)
+        out.append(value)
+    return out
 
 
 @dataclass
 class _Layout:
-    """Where the steps H, states X and controls U sit in the decision vector.
+    """Where the steps H, states X (nx per node) and controls U sit in the decision vector.
 
     Each interval has its own step h_k, tied to its neighbours by the linear constraints
     h_{k+1} = h_k (so T = N h): with a single T variable the Hessian of the Lagrangian has a
@@ -225,12 +265,13 @@ class _Layout:
     """
 
     N: int
+    nx: int = 3
 
     def split(self, w):
-        N = self.N
+        N, nx = self.N, self.nx
         H = ca.reshape(w[:N], 1, N)
-        X = ca.reshape(w[N : N + 3 * (N + 1)], 3, N + 1)
-        U = ca.reshape(w[N + 3 * (N + 1) :], 1, N)
+        X = ca.reshape(w[N : N + nx * (N + 1)], nx, N + 1)
+        U = ca.reshape(w[N + nx * (N + 1) :], 1, N)
         return H, X, U
 
     def join(self, T, X, U) -> np.ndarray:
@@ -239,7 +280,7 @@ class _Layout:
 
     @property
     def size(self) -> int:
-        return 3 * (self.N + 1) + 2 * self.N
+        return self.nx * (self.N + 1) + 2 * self.N
 
 
 class Transcription:
@@ -254,8 +295,14 @@ class Transcription:
         ipopt_options: dict | None = None,
         limits: Limits | None = None,
         compile="auto",
+        control: str = "linear",
     ) -> None:
-        """``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
+        """``control``: the pseudo-jerk's representation (module docstring): "linear" in each
+        interval and continuous (states s, sd, sdd, sddd, a constant pseudo-snap per interval;
+        the default, second order in the step) or "constant" per interval (the design card's
+        states s, sd, sdd, first order in the step).
+
+        ``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
         time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
 
         ``compile``: the NLP functions as cached compiled C (:mod:`.compiled`): ``"auto"``
@@ -264,9 +311,11 @@ class Transcription:
         ``info["nlp_code"]`` of every result says which ran."""
         if intervals < 4:
             raise ValueError(f"need at least 4 intervals, got {intervals}")
+        if control not in CONTROLS:
+            raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
         t0 = time.perf_counter()
-        self.dynamics, self.N, self.n = dynamics, intervals, dynamics.n
-        self.layout = _Layout(intervals)
+        self.dynamics, self.N, self.n, self.control = dynamics, intervals, dynamics.n, control
+        self.layout = _Layout(intervals, STATES[control])
         fractions = np.linspace(0.0, 1.0, check_points + 2)
         self.points = fractions.size
         self.template = limits or _default_template(self.n)
@@ -276,7 +325,7 @@ class Transcription:
         if coefficients == "spline":
             data = coefficient_data(dynamics, self.template)
             self._r, self._coefficients = data[3], functools.partial(spline_function, *data)
-            key_code = _data_digest(data, fractions)
+            key_code = _data_digest(data, fractions, control)
         else:
             K = coefficient_function(dynamics, self.template, coefficients)
             self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
@@ -287,8 +336,9 @@ class Transcription:
     def _build(self, options: dict, compile, coefficients: str, key_code) -> None:
         """The Ipopt solver: from the cached library if there is one (then the CasADi graph
         of the NLP is never built: 26 -> 4 ms on the elbow), else from the graph."""
-        N, (r2, r3) = self.N, self._r
-        self._ng = (4 * N - 1, N * r2 * (self.points - 1), N * r3 * self.points)
+        N, (r2, r3), nx = self.N, self._r, self.layout.nx
+        jerk_rows = N * r3 * self.points if nx == 3 else (N * (self.points - 1) + 1) * r3
+        self._ng = ((nx + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
         self._options = IPOPT_OPTIONS | options
         description = self._code_description(options, coefficients)
         self._source = NlpSource(lambda: self._graph[1], description, key_code, compile)
@@ -297,9 +347,14 @@ class Transcription:
         self._multipliers: tuple | None = None
 
     @functools.cached_property
+    def _K(self) -> ca.Function:
+        """s -> the row coefficients (built only when the NLP's graph is)."""
+        return self._coefficients()
+
+    @functools.cached_property
     def _interval(self) -> ca.Function:
         r2, r3 = self._r
-        return _interval_function(self._coefficients(), r2, r3, self._fractions)
+        return _interval_function(self._K, r2, r3, self._fractions, self.control)
 
     @property
     def symbols(self) -> NlpSymbols:
@@ -317,15 +372,18 @@ class Transcription:
         """The NLP's CasADi graph: its symbols and the nlpsol dict."""
         N, (r2, r3) = self.N, self._r
         w = ca.MX.sym("w", self.layout.size)
-        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 1)  # mid2, rng2, mid3, rng3, margin
+        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + N)  # mid2, rng2, mid3, rng3, margin per interval
         H, X, U = self.layout.split(w)
         cuts = np.cumsum([0, r2, r2, r3, r3])
         prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
         defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
-        scale = 1 / (1 - p[-1])  # the back-off: |normalized value| <= 1 - margin
-        g = ca.vertcat(
-            ca.vec(defect), ca.vec(H[1:] - H[:-1]), scale * ca.vec(torque), scale * ca.vec(jerk)
-        )
+        # the back-off: |normalized value| <= 1 - margin_k on interval k
+        scale = ca.reshape(1 / (1 - p[-N:]), 1, N)
+        torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque, jerk))
+        if self.control == "linear":  # the jerk at the last node (the others: a start row)
+            end = _end_rows_function(self._K, r3)
+            jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
+        g = ca.vertcat(ca.vec(defect), ca.vec(H[1:] - H[:-1]), torque, jerk)
         assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
         return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
 
@@ -336,7 +394,7 @@ class Transcription:
         casadi_opts = {k: v for k, v in sorted(options.items()) if not k.startswith("ipopt.")}
         return (
             f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}_{'-'.join(self.kinds)}"
-            f"_{coefficients}_{casadi_opts}_{_source_hash()}"
+            f"_{self.control}_{coefficients}_{casadi_opts}_{_source_hash()}"
         )
 
     def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
@@ -359,24 +417,28 @@ class Transcription:
         return sol
 
     def _bounds(self, t_max: float):
-        N, lay = self.N, self.layout
+        N, lay, nx = self.N, self.layout, self.layout.nx
         lbx, ubx = np.full(lay.size, -np.inf), np.full(lay.size, np.inf)
         lbx[:N], ubx[:N] = 1e-3 / N, t_max / N
-        X_lb = np.tile([0.0, 0.0, -np.inf], (N + 1, 1))
-        X_ub = np.tile([1.0, np.inf, np.inf], (N + 1, 1))
-        X_lb[0] = X_ub[0] = [0, 0, 0]
-        X_lb[-1] = X_ub[-1] = [1, 0, 0]
-        lbx[N : N + 3 * (N + 1)], ubx[N : N + 3 * (N + 1)] = X_lb.ravel(), X_ub.ravel()
+        X_lb = np.tile([0.0, 0.0] + [-np.inf] * (nx - 2), (N + 1, 1))
+        X_ub = np.tile([1.0] + [np.inf] * (nx - 1), (N + 1, 1))
+        # rest to rest: s, sd, sdd fixed at both ends; the pseudo-jerk there is free
+        X_lb[0, :3] = X_ub[0, :3] = [0, 0, 0]
+        X_lb[-1, :3] = X_ub[-1, :3] = [1, 0, 0]
+        states = slice(N, N + nx * (N + 1))
+        lbx[states], ubx[states] = X_lb.ravel(), X_ub.ravel()
         nd, nt, nj = self._ng
         lbg = np.r_[np.zeros(nd), -np.ones(nt + nj)]
         ubg = np.r_[np.zeros(nd), np.ones(nt + nj)]
         return lbx, ubx, lbg, ubg
 
-    def parameters(self, limits: Limits, margin: float) -> np.ndarray:
-        """NLP parameters: mid-sums and ranges of every row's bounds, and the back-off."""
+    def parameters(self, limits: Limits, margin) -> np.ndarray:
+        """NLP parameters: mid-sums and ranges of every row's bounds, and the back-off of
+        each interval (``margin`` a scalar for all, or one per interval)."""
         lo2, hi2, _ = second_order_bounds(limits)
         lo3, hi3, _ = third_order_bounds(limits)
-        return np.r_[hi2 + lo2, hi2 - lo2, hi3 + lo3, hi3 - lo3, margin]
+        margins = np.broadcast_to(np.asarray(margin, float), (self.N,))
+        return np.r_[hi2 + lo2, hi2 - lo2, hi3 + lo3, hi3 - lo3, margins]
 
     def solve(
         self,
@@ -409,10 +471,12 @@ class Transcription:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
         lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
         iterations, warm = 0, guess is None
+        local = np.zeros(self.N)  # the intervals' own margins, kept over uniform back-offs
 
-        def plan(margin: float) -> Trajectory:
+        def solve_once(margin: float, local: np.ndarray) -> Trajectory:
             nonlocal w0, iterations, warm
-            sol = self._solve_nlp(w0, self.parameters(limits, margin), (lbx, ubx, lbg, ubg), warm)
+            p = self.parameters(limits, margin + local)
+            sol = self._solve_nlp(w0, p, (lbx, ubx, lbg, ubg), warm)
             stats, warm = self._stats, True  # a back-off re-solve starts warm
             iterations += int(stats["iter_count"])
             info = self._info(stats, iterations, margin, time.perf_counter() - t0)
@@ -421,6 +485,25 @@ class Transcription:
                 raise PlanningError(status, f"Ipopt: {stats['return_status']}", info)
             w0 = np.asarray(sol["x"]).ravel()  # a back-off re-solve starts from here
             return self.trajectory(w0, limits, info)
+
+        def plan(margin: float) -> Trajectory:
+            """Solved, then backed off locally: the intervals whose dense resampling breaks
+            a limit by more than the tolerance get their own margin (:func:`backed_off`
+            of their own excess), and the NLP is re-solved warm, at most LOCAL_BACKOFFS
+            times; what is still over is left to the uniform back-off of the certificate."""
+            nonlocal local
+            for rounds in range(LOCAL_BACKOFFS + 1):
+                traj = solve_once(margin, local)
+                ratios = traj.interval_ratios()
+                over = ratios > 1 + tolerance
+                if not over.any() or rounds == LOCAL_BACKOFFS:
+                    break
+                # twice the excess: the optimizer rides the shrunk rows again, and an
+                # interval's excess falls only ~3x per round backed off by it once
+                excess = 1 + LOCAL_GAIN * (ratios[over] - 1)
+                local[over] = backed_off(margin + local[over], excess, tolerance) - margin
+            traj.info.local_backoffs, traj.info.local_margin = rounds, float(local.max())
+            return traj
 
         traj = certify_with_backoff(
             plan, max_backoffs=max_backoffs, tolerance=tolerance, progress=progress
@@ -437,6 +520,7 @@ class Transcription:
 
     def _info(self, stats: dict, iterations: int, margin: float, seconds: float) -> IpoptInfo:
         return IpoptInfo(
+            control=self.control,
             ipopt_status=stats["return_status"],
             ipopt_iterations=iterations,
             intervals=self.N,
@@ -448,17 +532,19 @@ class Transcription:
         )
 
     def initial_point(self, guess: Trajectory) -> np.ndarray:
-        """Decision vector from any Trajectory, sampled at N + 1 equal time steps."""
+        """Decision vector from any Trajectory, sampled at N + 1 equal time steps (the last
+        state variable's differences over a step give the control)."""
         T = guess.motion_time
         t = np.linspace(guess.t[0], guess.t[-1], self.N + 1)
-        s, sd, sdd, _ = guess.state(t)
+        s, sd, sdd, sddd = guess.state(t)
         sdd = np.r_[sdd[:-1], 0.0]
-        U = np.diff(sdd) / (T / self.N)
-        return self.layout.join(T, np.vstack([s, sd, sdd]), U)
+        X = np.vstack([s, sd, sdd, sddd][: self.layout.nx])
+        return self.layout.join(T, X, np.diff(X[-1]) / (T / self.N))
 
     def trajectory(self, w: np.ndarray, limits: Limits, info: IpoptInfo) -> Trajectory:
         H, X, U = (np.asarray(v) for v in self.layout.split(ca.DM(w)))
         t = np.r_[0.0, np.cumsum(H.ravel())]
+        linear = self.control == "linear"
         # Ipopt may relax the bound sd >= 0 by ~1e-8 (bound_relax_factor): clip it.
         return Trajectory(
             self.dynamics,
@@ -467,18 +553,20 @@ class Transcription:
             X[0],
             np.fmax(X[1], 0.0),
             X[2, :-1],
-            U.ravel(),
+            X[3, :-1] if linear else U.ravel(),
             "ipopt",
             info=info,
+            sdddd=U.ravel() if linear else None,
         )
 
 
-def _data_digest(data, fractions: np.ndarray) -> str:
+def _data_digest(data, fractions: np.ndarray, control: str) -> str:
     """A hash of what defines the interval code besides this module's source (in the
-    description): the spline's knots, values and live outputs, the row counts and the check
-    points' fractions. As the serialized interval Function would, without building it."""
+    description): the spline's knots, values and live outputs, the row counts, the check
+    points' fractions and the control's form. As the serialized interval Function would,
+    without building it."""
     grid, values, live, rows = data
-    digest = hashlib.sha256(repr((rows, values.shape)).encode())
+    digest = hashlib.sha256(repr((rows, values.shape, control)).encode())
     for array in (grid, values, live, fractions):
         digest.update(np.ascontiguousarray(array).tobytes())
     return digest.hexdigest()
