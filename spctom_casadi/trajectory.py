@@ -103,7 +103,8 @@ class Trajectory:
 
     ``sdddd``: None (the pseudo-jerk is constant on each interval and may jump at the nodes),
     or the constant pseudo-snap of each interval (N): the pseudo-jerk is then linear in each
-    interval, and the certificate asks it to join at the nodes as s, sd and sdd do.
+    interval, and the certificate asks it to join at the nodes as s, sd and sdd do, unless
+    ``jerk_jumps`` (a piecewise-linear pseudo-jerk free to jump at the nodes).
 
     ``sdd_jumps``: where the method lets sdd jump (the certificate then does not ask sdd to
     join): "none" (ipopt, quintic: sdd continuous, 0 at both ends), "ends" (the FTM: from and
@@ -125,6 +126,7 @@ class Trajectory:
     check_result: Check | None = None
     sdd_jumps: str = "none"
     sdddd: np.ndarray | None = None
+    jerk_jumps: bool = False
 
     def __post_init__(self) -> None:
         self.t, self.s, self.sd = (np.asarray(x, float).ravel() for x in (self.t, self.s, self.sd))
@@ -158,6 +160,14 @@ class Trajectory:
     def snap(self) -> np.ndarray:
         """The pseudo-snap of each interval (zeros for a piecewise-constant pseudo-jerk)."""
         return np.zeros(self.sdd.size) if self.sdddd is None else self.sdddd
+
+    @property
+    def pseudo_jerk(self) -> str:
+        """The pseudo-jerk's form: "constant" per interval, "linear" and continuous, or
+        "linear, jumping" at the nodes."""
+        if self.sdddd is None:
+            return "constant"
+        return "linear, jumping" if self.jerk_jumps else "linear"
 
     def piece(self, i, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(s, sd, sdd, sddd) of interval i's own polynomial at tau after its start, tau
@@ -255,7 +265,8 @@ class Trajectory:
         - the time grid increases strictly;
         - the pieces join: every interval's polynomial, evaluated at its end, gives the next
           node's s and sd, its sdd unless sdd may jump there (:attr:`sdd_jumps`), and its
-          sddd where the pseudo-jerk is piecewise linear (``sdddd`` given: continuous);
+          sddd where the pseudo-jerk is piecewise linear and continuous (``sdddd`` given,
+          ``jerk_jumps`` false);
         - the ends: s = 0, sd = 0 at the first node; s = 1, sd = 0 at the end of the last
           piece; sdd = 0 at both unless the method jumps there;
         - sd >= 0 everywhere (hence s monotone): at the nodes and at each piece's minima of
@@ -284,7 +295,7 @@ class Trajectory:
         s1, sd1, sdd1, sddd1 = ends
         gaps = {"s": s1 - self.s[1:], "sd": sd1 - self.sd[1:]}
         gaps["sdd"] = np.r_[np.where(free[1:-1], 0.0, sdd1[:-1] - self.sdd[1:]), 0.0]
-        if self.sdddd is not None:
+        if self.sdddd is not None and not self.jerk_jumps:
             gaps["sddd"] = np.r_[sddd1[:-1] - self.sddd[1:], 0.0]
         out = []
         for name, gap in gaps.items():
@@ -372,7 +383,7 @@ class Trajectory:
             "check_samples": c.samples,
             "intervals": int(self.t.size - 1),
             "sdd_jumps": self.sdd_jumps,
-            "pseudo_jerk": "constant" if self.sdddd is None else "linear",
+            "pseudo_jerk": self.pseudo_jerk,
             **_jsonable(self.info),
         }
 
@@ -407,7 +418,7 @@ class Trajectory:
             sd=self.sd,
             sdd=self.sdd,
             sddd=self.sddd,
-            **({} if self.sdddd is None else {"sdddd": self.sdddd}),
+            **({} if self.sdddd is None else {"sdddd": self.sdddd, "jerk_jumps": self.jerk_jumps}),
             method=self.method,
             status=str(self.status),
             sdd_jumps=self.sdd_jumps,
@@ -432,6 +443,7 @@ class Trajectory:
             _typed_info(json.loads(str(z["info"])), str(z.get("info_type", ""))),
             sdd_jumps=str(z["sdd_jumps"]) if "sdd_jumps" in z else "none",
             sdddd=z.get("sdddd"),
+            jerk_jumps=bool(z.get("jerk_jumps", False)),
         )
 
     def to_json(self, path) -> None:

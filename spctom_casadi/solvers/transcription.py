@@ -52,12 +52,12 @@ from spctom_casadi.solvers.certify import (
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.trajectory import Trajectory
 
-CONTROLS = ("linear", "constant")
+CONTROLS = ("linear", "constant", "jump")
 # Re-solves with a back-off local to the intervals whose dense check fails, before the
 # certificate's uniform back-off (which costs the whole motion the worst interval's excess).
 LOCAL_BACKOFFS = 3
 LOCAL_GAIN = 2.0
-STATES = {"constant": 3, "linear": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
+STATES = {"constant": 3, "linear": 4, "jump": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
 FAIL_STATUS = {
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
     "User_Requested_Stop": Status.INTERRUPTED,
@@ -206,9 +206,11 @@ def _interval_function(
         interior = k < len(fractions) - 1  # continuous rows: end = next interval's start
         if interior:
             second.append((2 * v2 - mid2) / rng2)
-        if interior or control == "constant":
+        if interior or control != "linear":
             third.append((2 * v3 - mid3) / rng3)
     defect = ca.vertcat(*_advance(x0, u, h)) - x1
+    if control == "jump":
+        defect = defect[:3]
     return ca.Function(
         "interval",
         [x0, x1, u, h, mid2, rng2, mid3, rng3],
@@ -320,6 +322,7 @@ class Transcription:
         self.points = fractions.size
         self.template = limits or _default_template(self.n)
         self.last_solution: np.ndarray | None = None  # the start of a solve without a guess
+        self._local = (None, np.zeros(intervals))  # the last limits, their interval margins
         self.kinds = _kinds(self.template)
         self._fractions = fractions
         if coefficients == "spline":
@@ -336,9 +339,10 @@ class Transcription:
     def _build(self, options: dict, compile, coefficients: str, key_code) -> None:
         """The Ipopt solver: from the cached library if there is one (then the CasADi graph
         of the NLP is never built: 26 -> 4 ms on the elbow), else from the graph."""
-        N, (r2, r3), nx = self.N, self._r, self.layout.nx
-        jerk_rows = N * r3 * self.points if nx == 3 else (N * (self.points - 1) + 1) * r3
-        self._ng = ((nx + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
+        N, (r2, r3) = self.N, self._r
+        linear = self.control == "linear"
+        jerk_rows = (N * (self.points - 1) + 1) * r3 if linear else N * r3 * self.points
+        self._ng = ((3 + linear + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
         self._options = IPOPT_OPTIONS | options
         description = self._code_description(options, coefficients)
         self._source = NlpSource(lambda: self._graph[1], description, key_code, compile)
@@ -370,22 +374,34 @@ class Transcription:
     @functools.cached_property
     def _graph(self) -> tuple[NlpSymbols, dict]:
         """The NLP's CasADi graph: its symbols and the nlpsol dict."""
-        N, (r2, r3) = self.N, self._r
         w = ca.MX.sym("w", self.layout.size)
-        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + N)  # mid2, rng2, mid3, rng3, margin per interval
+        p = ca.MX.sym("p", self.parameter_count)
         H, X, U = self.layout.split(w)
+        defect, torque, jerk = self.rows(H, X, U, p)
+        g = ca.vertcat(defect, ca.vec(H[1:] - H[:-1]), torque, jerk)
+        assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
+        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+
+    @property
+    def parameter_count(self) -> int:
+        """mid-sums and ranges of the second- and third-order rows, a margin per interval."""
+        r2, r3 = self._r
+        return 2 * r2 + 2 * r3 + self.N
+
+    def rows(self, H, X, U, p) -> tuple[ca.MX, ca.MX, ca.MX]:
+        """The defects, normalized torque rows and jerk rows of steps H, states X, controls U
+        with the parameters p (:meth:`parameters`), each a column, backed off per interval."""
+        N, (r2, r3) = self.N, self._r
         cuts = np.cumsum([0, r2, r2, r3, r3])
         prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
         defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
         # the back-off: |normalized value| <= 1 - margin_k on interval k
-        scale = ca.reshape(1 / (1 - p[-N:]), 1, N)
+        scale = ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
         torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque, jerk))
         if self.control == "linear":  # the jerk at the last node (the others: a start row)
             end = _end_rows_function(self._K, r3)
             jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
-        g = ca.vertcat(ca.vec(defect), ca.vec(H[1:] - H[:-1]), torque, jerk)
-        assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
-        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+        return ca.vec(defect), torque, jerk
 
     def _code_description(self, options: dict, coefficients: str) -> str:
         """What defines the generated C besides the interval Function: the grid, the
@@ -425,6 +441,8 @@ class Transcription:
         # rest to rest: s, sd, sdd fixed at both ends; the pseudo-jerk there is free
         X_lb[0, :3] = X_ub[0, :3] = [0, 0, 0]
         X_lb[-1, :3] = X_ub[-1, :3] = [1, 0, 0]
+        if self.control == "jump":  # the last node's jerk: in no row (the last start's is)
+            X_lb[-1, 3] = X_ub[-1, 3] = 0.0
         states = slice(N, N + nx * (N + 1))
         lbx[states], ubx[states] = X_lb.ravel(), X_ub.ravel()
         nd, nt, nj = self._ng
@@ -454,8 +472,9 @@ class Transcription:
         (:func:`~spctom_casadi.solvers.certify.certify_with_backoff`: a back-off re-solve
         starts warm from the last solution).
 
-        Without a guess the last solution of this NLP is the start (a warm re-plan, e.g. with
-        new jerk limits). ``max_time`` bounds the motion time (default 100x the guess's): a
+        Without a guess the last solution of this NLP and its multipliers are the start (a
+        warm re-plan, e.g. with new jerk limits; with the same limits, also its intervals'
+        local margins). ``max_time`` bounds the motion time (default 100x the guess's): a
         problem with no motion below it is reported by Ipopt as infeasible and raised as
         PlanningError.
         """
@@ -471,7 +490,12 @@ class Transcription:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
         lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
         iterations, warm = 0, guess is None
-        local = np.zeros(self.N)  # the intervals' own margins, kept over uniform back-offs
+        # the intervals' own margins, kept over uniform back-offs. A warm re-plan with the
+        # same limits starts from the last solve's (its solution rides them: 1 iteration);
+        # any other solve from none, so that its answer is the cold start's
+        bounds = self.parameters(limits, 0.0)
+        same = guess is None and np.array_equal(bounds, self._local[0])
+        local = self._local[1].copy() if same else np.zeros(self.N)
 
         def solve_once(margin: float, local: np.ndarray) -> Trajectory:
             nonlocal w0, iterations, warm
@@ -508,7 +532,7 @@ class Transcription:
         traj = certify_with_backoff(
             plan, max_backoffs=max_backoffs, tolerance=tolerance, progress=progress
         )
-        self.last_solution = w0.copy()
+        self.last_solution, self._local = w0.copy(), (bounds, local)
         return traj
 
     def _start(self, guess: Trajectory | None) -> np.ndarray:
@@ -544,7 +568,7 @@ class Transcription:
     def trajectory(self, w: np.ndarray, limits: Limits, info: IpoptInfo) -> Trajectory:
         H, X, U = (np.asarray(v) for v in self.layout.split(ca.DM(w)))
         t = np.r_[0.0, np.cumsum(H.ravel())]
-        linear = self.control == "linear"
+        linear = self.control != "constant"
         # Ipopt may relax the bound sd >= 0 by ~1e-8 (bound_relax_factor): clip it.
         return Trajectory(
             self.dynamics,
@@ -557,6 +581,7 @@ class Transcription:
             "ipopt",
             info=info,
             sdddd=U.ravel() if linear else None,
+            jerk_jumps=self.control == "jump",
         )
 
 
