@@ -18,6 +18,7 @@ from spctom_casadi.solvers.transcription import Transcription
 
 VARIANTS = {
     "spline (default)": {},
+    "constant pseudo-jerk": {"control": "constant"},
     "spline + expand": {"ipopt_options": {"expand": True}},
     "exact coefficients": {"coefficients": "exact"},
 }

@@ -3,7 +3,10 @@ error, and did not win (benchmarks/bench_speed_results.md has the figures).
 
     python benchmarks/bench_ipopt_variants.py [--cases parabolic:medium,circular:medium]
 
-Each variant solves the same NLP (elbow, N = 200, the default rows and check points) on the
+The pseudo-jerk's forms first (``control`` "linear", the default: continuous and linear in
+each interval; "constant", the design card's; "jump": linear, free to jump at the nodes),
+then, with ``--control`` (default "constant", the form these were measured on), each variant
+solves the same NLP (elbow, N = 200, the default rows and check points) on the
 CasADi virtual machine (iteration counts do not depend on the code; times are only indicative)
 and prints T, Ipopt iterations, back-offs and the dense check's worst ratio:
 
@@ -37,19 +40,14 @@ class ScaledSteps(Transcription):
     """h = h_ref * eta (h_ref = T_guess / N, a parameter); u = v / h_ref; minimize sum(eta)."""
 
     def _build(self, options, compile, coefficients, key_code) -> None:
-        N, (r2, r3) = self.N, self._r
+        N = self.N
         w = ca.MX.sym("w", self.layout.size)
-        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 2)  # ..., margin, h_ref
+        p = ca.MX.sym("p", self.parameter_count + 1)  # ..., margins, h_ref
         E, X, V = self.layout.split(w)
         H, U = p[-1] * E, V / p[-1]
-        cuts = np.cumsum([0, r2, r2, r3, r3])
-        prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
-        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
-        scale = 1 / (1 - p[-2])
-        g = ca.vertcat(
-            ca.vec(defect), ca.vec(E[1:] - E[:-1]), scale * ca.vec(torque), scale * ca.vec(jerk)
-        )
-        self._ng = (4 * N - 1, torque.numel(), jerk.numel())
+        defect, torque, jerk = self.rows(H, X, U, p)
+        g = ca.vertcat(defect, ca.vec(E[1:] - E[:-1]), torque, jerk)
+        self._ng = (defect.numel() + N - 1, torque.numel(), jerk.numel())
         self._options = IPOPT_OPTIONS | options
         self._source = NlpSource({"x": w, "p": p, "f": ca.sum2(E), "g": g}, "", "", False)
         self.solver, self._cold_code = self._source.solver("scaled", self._options)
@@ -62,7 +60,7 @@ class ScaledSteps(Transcription):
         w, N = super().initial_point(guess), self.N
         self.h_ref = guess.motion_time / N
         w[:N] /= self.h_ref
-        w[N + 3 * (N + 1) :] *= self.h_ref
+        w[N + self.layout.nx * (N + 1) :] *= self.h_ref
         return w
 
     def _bounds(self, t_max):
@@ -74,7 +72,7 @@ class ScaledSteps(Transcription):
     def trajectory(self, w, limits, info):
         w, N = w.copy(), self.N
         w[:N] *= self.h_ref
-        w[N + 3 * (N + 1) :] /= self.h_ref
+        w[N + self.layout.nx * (N + 1) :] /= self.h_ref
         return super().trajectory(w, limits, info)
 
 
@@ -84,25 +82,22 @@ class FreeSteps(Transcription):
     rho = 2.0
 
     def _build(self, options, compile, coefficients, key_code) -> None:
-        N, (r2, r3) = self.N, self._r
+        N = self.N
         w = ca.MX.sym("w", self.layout.size + 1)
         hbar = w[-1]
-        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 1)
+        p = ca.MX.sym("p", self.parameter_count)
         H, X, U = self.layout.split(w[:-1])
-        cuts = np.cumsum([0, r2, r2, r3, r3])
-        prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
-        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
-        scale = 1 / (1 - p[-1])
+        defect, torque, jerk = self.rows(H, X, U, p)
         steps = ca.vec(H)
         g = ca.vertcat(
-            ca.vec(defect),
+            defect,
             ca.sum1(steps) - N * hbar,
             steps - hbar / self.rho,
             self.rho * hbar - steps,
-            scale * ca.vec(torque),
-            scale * ca.vec(jerk),
+            torque,
+            jerk,
         )
-        self._ng = (3 * N + 1, 2 * N, torque.numel(), jerk.numel())
+        self._ng = (defect.numel() + 1, 2 * N, torque.numel(), jerk.numel())
         self._options = IPOPT_OPTIONS | options
         self._source = NlpSource({"x": w, "p": p, "f": N * hbar, "g": g}, "", "", False)
         self.solver, self._cold_code = self._source.solver("free", self._options)
@@ -125,11 +120,14 @@ class FreeSteps(Transcription):
         return super().trajectory(w[:-1], limits, info)
 
 
-def variants(dyn, limits):
-    """(name, Transcription class, its keyword arguments, guess) of every variant."""
+def variants(dyn, limits, control: str):
+    """(name, Transcription class, its keyword arguments, guess) of every variant: the
+    pseudo-jerk's three forms, then the rest with ``control``."""
     quintic = initial_guess(dyn, limits, "quintic")
     pctom = initial_guess(dyn, limits, "pctom")
-    yield "default (stretched quintic guess)", Transcription, {}, quintic
+    for form in ("linear", "constant", "jump"):
+        yield f"control={form!r}", Transcription, {"control": form}, quintic
+    yield f"default (control={control!r}, stretched quintic guess)", Transcription, {}, quintic
     yield "PCTOM guess", Transcription, {}, pctom
     for factor in (0.7, 0.5):
         guess = quintic_trajectory(dyn, limits, factor * quintic.motion_time)
@@ -152,6 +150,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="parabolic:medium,circular:medium,line:low")
     ap.add_argument("--intervals", type=int, default=200)
+    ap.add_argument("--control", default="constant", help="the pseudo-jerk of the variants")
     args = ap.parse_args()
     robot = sc.load_robot("elbow")
     for case in args.cases.split(","):
@@ -159,7 +158,8 @@ def main() -> None:
         dyn = sc.PathDynamics(robot, sc.load_path(path_name), compile=False)
         limits = sc.load_limits("elbow", limit_name)
         print(f"\nelbow {path_name} {limit_name}, N = {args.intervals} (virtual machine)")
-        for name, cls, kwargs, guess in variants(dyn, limits):
+        for name, cls, kwargs, guess in variants(dyn, limits, args.control):
+            kwargs = {"control": args.control} | kwargs
             tr = cls(dyn, args.intervals, limits=limits, compile=False, **kwargs)
             t0 = time.perf_counter()
             try:

@@ -116,37 +116,55 @@ def jerk_dip(traj) -> tuple[float, float]:
     )
 
 
+FORMS = ("linear", "constant")  # the default pseudo-jerk first, then the design card's
+
+
 def elbow(args) -> None:
+    """The elbow rows, each for both forms of the pseudo-jerk (the default "linear" and the
+    design card's "constant"), toppra timed between them in the same run."""
     robot, path = sc.load_robot("elbow"), sc.load_path("parabolic")
     limits = sc.load_limits("elbow", "medium")
     torque = sc.load_limits("elbow").torque_only()
+    dyn = sc.PathDynamics(robot, path)
+    co = dyn.evaluate(np.linspace(0.0, 1.0, 1001))
+    t_top, T_top = median(toppra_solver(co, torque, True), args.repeat)
+    plans = {form: smooth_row(robot, path, limits, form, t_top, args) for form in FORMS}
+    profile(robot, path, limits, args.repeat)
+    if args.mesh:
+        mesh(dyn, limits, plans)
+    for form, traj in plans.items():
+        both, anywhere = jerk_dip(traj)
+        row(
+            "smoothness dip",
+            f"{form}: {100 * both:.2f} % of the limit (median, elbow default, on the limit at "
+            f"both ends); {100 * anywhere:.2f} % where it reaches the limit anywhere in the "
+            f"interval (T = {traj.motion_time:.5f} s)",
+        )
+    for form in FORMS:
+        warm(dyn, limits, form, args)
+    pctom_row("elbow PCTOM", dyn, torque, t_top, T_top, args.repeat)
+
+
+def smooth_row(robot, path, limits, form: str, t_top: float, args):
+    """`spctom solve`'s plan (PathDynamics, guess, NLP, solve, certificate) with the
+    pseudo-jerk ``form``, compiled and on the virtual machine, against toppra's ``t_top``."""
 
     def default(code):
-        return solve_ipopt(sc.PathDynamics(robot, path, compile=code), limits, compile=code)
+        dyn = sc.PathDynamics(robot, path, compile=code)
+        return solve_ipopt(dyn, limits, compile=code, control=form)
 
     default(True)  # warm-up: compiles into the user cache if it is not there
     t_cc, traj = median(lambda: default("auto"), args.repeat)
     t_vm, _ = median(lambda: default(False), max(1, args.repeat // 2))
-    dyn = sc.PathDynamics(robot, path)
-    co = dyn.evaluate(np.linspace(0.0, 1.0, 1001))
-    t_top, T_top = median(toppra_solver(co, torque, True), args.repeat)
-    it = traj.info.ipopt_iterations
+    info = traj.info
     row(
         "elbow smooth",
-        f"{t_cc:.3f} s compiled ({it} it., T = {traj.motion_time:.5f} s), {t_vm:.3f} s VM",
-        f"toppra {1e3 * t_top:.1f} ms: {t_cc / t_top:.0f}x (VM {t_vm / t_top:.0f}x)",
+        f"{form}: {t_cc:.3f} s compiled ({info.ipopt_iterations} it., {info.local_backoffs} "
+        f"local / {info.backoffs} uniform back-offs, T = {traj.motion_time:.5f} s), "
+        f"{t_vm:.3f} s VM",
+        f"toppra {1e3 * t_top:.1f} ms: {t_cc / t_top:.1f}x (VM {t_vm / t_top:.0f}x)",
     )
-    profile(robot, path, limits, args.repeat)
-    if args.mesh:
-        mesh(dyn, limits, traj)
-    both, anywhere = jerk_dip(traj)
-    row(
-        "smoothness dip",
-        f"{100 * both:.1f} % of the limit (median, elbow default, on the limit at both ends); "
-        f"{100 * anywhere:.1f} % where it reaches the limit anywhere in the interval",
-    )
-    warm(dyn, limits, args)
-    pctom_row("elbow PCTOM", dyn, torque, t_top, T_top, args.repeat)
+    return traj
 
 
 def profile(robot, path, limits, repeat: int) -> None:
@@ -173,27 +191,37 @@ def profile(robot, path, limits, repeat: int) -> None:
     row("elbow profile", f"ms: {parts} ({it} it., {traj.info.nlp_code})")
 
 
-def mesh(dyn, limits, traj, grids=(400, 800, 1600)) -> None:
-    """The default's motion time against finer equal-step grids (each warm from the last):
-    the observed order of convergence and the grid that would be within 0.1 % (VM)."""
-    times, start = {200: traj.motion_time}, traj
-    for N in grids:
-        start = solve_ipopt(dyn, limits, intervals=N, guess=start, compile=False)
-        times[N] = start.motion_time
-    t = [times[N] for N in (200, *grids)]
-    order = np.log2((t[-3] - t[-2]) / (t[-2] - t[-1]))
-    limit = t[-1] - (t[-2] - t[-1]) / (2**order - 1)  # Richardson: an estimate, not a plan
-    gaps = ", ".join(f"N={N}: {times[N] / limit - 1:+.2%}" for N in times)
-    need = 200 * (times[200] / limit - 1) ** (1 / order) / 1e-3 ** (1 / order)
-    row(
-        "elbow mesh",
-        f"T / T_inf - 1: {gaps} (observed order {order:.2f}, T_inf ~ {limit:.5f} by "
-        f"Richardson); within 0.1 % needs N ~ {need:.0f}",
-    )
+def mesh(dyn, limits, plans: dict, grids=(400, 800, 1600)) -> None:
+    """Each form's motion time against finer equal-step grids (each warm from the last, VM):
+    its observed order of convergence and Richardson limit; the gaps of both forms are
+    measured against the more accurate of the two limits (the linear form's: second order),
+    with the grid each form would need for 0.1 %."""
+    times = {}
+    for form, traj in plans.items():
+        times[form], start = {200: traj.motion_time}, traj
+        for N in grids:
+            start = solve_ipopt(dyn, limits, intervals=N, guess=start, compile=False, control=form)
+            times[form][N] = start.motion_time
+    orders, limits_ = {}, {}
+    for form, tf in times.items():
+        t = [tf[N] for N in (200, *grids)]
+        orders[form] = np.log2((t[-3] - t[-2]) / (t[-2] - t[-1]))
+        # Richardson: an estimate of the converged optimum, not a plan
+        limits_[form] = t[-1] - (t[-2] - t[-1]) / (2 ** orders[form] - 1)
+    T_inf = limits_[FORMS[0]]
+    for form, tf in times.items():
+        gaps = ", ".join(f"N={N}: {tf[N] / T_inf - 1:+.3%}" for N in tf)
+        need = 200 * ((tf[200] / T_inf - 1) / 1e-3) ** (1 / orders[form])
+        row(
+            "elbow mesh",
+            f"{form}: T / T_inf - 1: {gaps} (observed order {orders[form]:.2f}, its own "
+            f"Richardson limit {limits_[form]:.6f}; T_inf = {T_inf:.6f}); within 0.1 % needs "
+            f"N ~ {need:.0f}",
+        )
 
 
-def warm(dyn, limits, args) -> None:
-    tr = Transcription(dyn, 200, limits=limits)
+def warm(dyn, limits, form: str, args) -> None:
+    tr = Transcription(dyn, 200, limits=limits, control=form)
     first = tr.solve(limits, stretch_to_limits(dyn, limits))
     t_same, same = median(lambda: tr.solve(limits), args.repeat)
     high = limits.scale_jerk(1.2)
@@ -201,9 +229,13 @@ def warm(dyn, limits, args) -> None:
     dT = abs(same.motion_time / first.motion_time - 1)
     row(
         "elbow warm same",
-        f"{same.info.ipopt_iterations} it., {1e3 * t_same:.0f} ms (|dT|/T = {dT:.1e})",
+        f"{form}: {same.info.ipopt_iterations} it., {1e3 * t_same:.0f} ms (|dT|/T = {dT:.1e})",
     )
-    row("elbow warm x1.2", f"{hi.info.ipopt_iterations} it., {1e3 * t_high:.0f} ms")
+    row(
+        "elbow warm x1.2",
+        f"{form}: {hi.info.ipopt_iterations} it. ({hi.info.local_backoffs} local back-offs), "
+        f"{1e3 * t_high:.0f} ms",
+    )
 
 
 def pctom_row(case, dyn, limits, t_top, T_top, repeat, n_grid: int = 1000) -> None:
