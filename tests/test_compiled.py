@@ -111,6 +111,17 @@ def test_the_nlp_key_follows_the_path_data_not_only_its_name(cache, problem):
     assert key(path.position) != key(lambda s: 0.99 * path.position(s))
 
 
+def test_the_nlp_key_follows_the_pseudo_jerks_form(cache, problem):
+    # the linear and the constant pseudo-jerk are different NLPs: two libraries
+    _, _, dyn, limits, _ = problem
+    keys = {
+        c: Transcription(dyn, 20, limits=limits, control=c)._source.key
+        for c in ("linear", "constant")
+    }
+    assert None not in keys.values() and keys["linear"] != keys["constant"]
+    assert Transcription(dyn, 20, limits=limits)._source.key == keys["linear"]  # the default
+
+
 def test_bad_mode_is_refused(problem):
     _, _, dyn, limits, _ = problem
     with pytest.raises(ValueError, match="compile must be"):

@@ -54,8 +54,11 @@ from spctom_casadi.trajectory import Trajectory
 
 CONTROLS = ("linear", "constant", "jump")
 # Re-solves with a back-off local to the intervals whose dense check fails, before the
-# certificate's uniform back-off (which costs the whole motion the worst interval's excess).
-LOCAL_BACKOFFS = 3
+# certificate's uniform back-off (which costs the whole motion the worst interval's excess:
+# elbow parabolic medium, linear form, N = 60: T +0.47 % uniform, +0.02 % local). Each is a
+# warm solve of 3-20 iterations; N = 200 takes 1, N = 60 and 100 took 5 and 3 (6 allowed:
+# an interval whose rate peaks between its check points needs a margin of ~15 %).
+LOCAL_BACKOFFS = 6
 LOCAL_GAIN = 2.0
 STATES = {"constant": 3, "linear": 4, "jump": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
 FAIL_STATUS = {
