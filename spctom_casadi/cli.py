@@ -40,6 +40,7 @@ from spctom_casadi.model.files import (
 )
 from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
 from spctom_casadi.solvers import METHODS
+from spctom_casadi.solvers.transcription import CONTROLS
 from spctom_casadi.trajectory import Trajectory
 
 EXIT_BAD_INPUT, EXIT_NO_PLAN, EXIT_INTERRUPTED = 2, 3, 130
@@ -176,6 +177,7 @@ def solver_options(method: str, args) -> dict:
             "intervals": args.intervals,
             "refine_tol": args.refine,
             "guess": args.guess,
+            "control": args.control,
             "progress": _progress,
         },
         "ftm": {"progress": _progress},
@@ -363,6 +365,14 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--guess", default="quintic", choices=("quintic", "pctom"), help="Ipopt initial guess"
+    )
+    p.add_argument(
+        "--control",
+        default="linear",
+        choices=CONTROLS,
+        help="Ipopt pseudo-jerk: linear in each interval and continuous (default; the motion "
+        "time converges at second order in the step), constant per interval (first order), "
+        "or linear and free to jump at the nodes (second order, more iterations)",
     )
     p.add_argument("--grid", type=GRID, help="PCTOM s-grid intervals (default 1000)")
 

@@ -15,6 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import spctom_casadi as sc
+from spctom_casadi.cli import main
 from spctom_casadi.model.joint_path import JointPath
 from spctom_casadi.retime import kinematic_limits, kinematic_robot
 from spctom_casadi.solvers import transcription
@@ -221,3 +222,12 @@ def test_the_local_back_off_beats_the_uniform_one(parabolic, monkeypatch):
     uniform = solve_ipopt(parabolic, limits, intervals=60)
     assert uniform.info.backoffs >= 1 and uniform.check_result.ok
     assert local.motion_time < uniform.motion_time
+
+
+@pytest.mark.parametrize("control", ["linear", "constant"])
+def test_cli_control_flag(tmp_path, control):
+    out = tmp_path / "plan.json"
+    args = ["solve", "--intervals", "40", "--control", control, "--json", str(out)]
+    assert main(args) == 0
+    report = json.loads(out.read_text())
+    assert report["control"] == control and report["pseudo_jerk"] == control
