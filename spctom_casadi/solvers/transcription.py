@@ -1,22 +1,44 @@
 """SPCTOM to optimality: a direct transcription solved by Ipopt (thesis section 2.3.6).
 
-States x = (s, sd, sdd), control the pseudo-jerk u = sddd, piecewise constant on N intervals of
-equal length h = T / N, free final time T minimized (2.59-2.63, without the SMVLC, which the
-torque and jerk constraints imply). The triple integrator (2.61) is linear, so the
-discretization is exact:
+N intervals of equal length h = T / N, free final time T minimized (2.59-2.63, without the
+SMVLC, which the torque and jerk constraints imply). The pseudo-jerk sddd has two forms
+(``control``), each integrated exactly, since the chain of integrators is linear:
 
-    s+   = s + sd h + sdd h^2/2 + u h^3/6,   sd+ = sd + sdd h + u h^2/2,   sdd+ = sdd + u h.
+- ``"linear"`` (the default): states x = (s, sd, sdd, sddd), control the pseudo-snap
+  v = sdddd, constant per interval, so the pseudo-jerk is linear in each interval and
+  continuous at the nodes (the quadruple integrator: s quartic in t per interval);
+- ``"constant"`` (the design card's formulation): states x = (s, sd, sdd), control the
+  pseudo-jerk u, constant per interval (the triple integrator 2.61):
 
-Limits: torque ``A sdd + B sd^2 + Cg`` and jerk ``a u + b sd sdd + c sd^3 + d sd`` through the
-exact coefficient Function of :class:`PathDynamics`, at the start of every interval and at
-``check_points`` interior points (jerk also at the interval's end, since it jumps at nodes).
-Each constraint is normalized, ``(2 v - (hi + lo)) / (hi - lo)`` in [-1 + m, 1 - m], with the
-ranges as NLP *parameters*: a solve with other limits reuses the built solver.
+      s+ = s + sd h + sdd h^2/2 + u h^3/6,   sd+ = sd + sdd h + u h^2/2,   sdd+ = sdd + u h;
+
+- ``"jump"`` (measured, not recommended): linear in each interval and free to jump at the
+  nodes (x = (s, sd, sdd, sddd at the interval's start), no defect on sddd).
+
+Why linear is the default (docs/speed.md, "The mesh"): on an arc where a torque-rate limit
+is active, the rate ``a sddd + b sd sdd + c sd^3 + d sd`` moves along the interval through
+its state terms, so a constant pseudo-jerk must stay O(h) below the continuous optimum: the
+motion time converges at first order (elbow parabolic medium, N = 200: +0.73 % above the
+mesh-converged optimum; the rate dips 3.9 % of its limit inside the intervals). The linear
+form follows the arc to O(h^2): +0.055 % at N = 200 (second order; the dip 0.14 %), in the
+same time (27-28 Ipopt iterations), with ~the same NLP size (one state more per node). The
+jumping form is as accurate at N = 200 but takes 45 iterations.
+
+Limits: torque ``A sdd + B sd^2 + Cg`` and jerk ``a sddd + b sd sdd + c sd^3 + d sd``
+through the exact coefficient Function of :class:`PathDynamics`, at the start of every
+interval and at ``check_points`` interior points; the jerk also at each interval's end where
+it may jump there (constant, jump), else at the last node. Each constraint is normalized,
+``(2 v - (hi + lo)) / (hi - lo)`` in [-1 + m_k, 1 - m_k] on interval k, with the ranges and
+margins m_k as NLP *parameters*: a solve with other limits reuses the built solver.
 
 Between-node safety (decision): interior check points (default 1, the midpoint), then the
-dense check of the returned Trajectory; if it fails by more than 0.1 %, the back-off m is
-raised to the measured excess and the NLP re-solved warm (at most ``max_backoffs`` times;
-:mod:`spctom_casadi.solvers.certify`, as every solver).
+dense check of the returned Trajectory, interval by interval. Where intervals break a limit
+by more than 0.1 %, their own margins m_k are raised (twice their excess) and the NLP is
+re-solved warm, at most :data:`LOCAL_BACKOFFS` times; what is still over goes to the uniform
+back-off of every solver (:mod:`spctom_casadi.solvers.certify`: every m_k raised to the
+measured excess, at most ``max_backoffs`` times). The local step matters for the linear
+form, whose rate can peak between the check points where the active limits switch: a uniform
+back-off would cost the whole motion that one interval's excess.
 """
 
 from __future__ import annotations
@@ -43,6 +65,7 @@ from spctom_casadi.problem.constraints import (
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
 from spctom_casadi.solvers.certify import (
+    DENSE_PER_INTERVAL,
     MAX_BACKOFFS,
     TOLERANCE,
     SolverInfo,
@@ -60,6 +83,10 @@ CONTROLS = ("linear", "constant", "jump")
 # an interval whose rate peaks between its check points needs a margin of ~15 %).
 LOCAL_BACKOFFS = 6
 LOCAL_GAIN = 2.0
+# The local check samples 4x denser than the certificate: the linear form's rate can peak
+# between the certificate's 9 points (tests/test_joint_limits.py at 16 points per interval:
+# 1.0020 with the local check at 8), so a plan that passes here passes there with room.
+LOCAL_CHECK_PER_INTERVAL = 4 * DENSE_PER_INTERVAL
 STATES = {"constant": 3, "linear": 4, "jump": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
 FAIL_STATUS = {
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
@@ -521,7 +548,7 @@ class Transcription:
             nonlocal local
             for rounds in range(LOCAL_BACKOFFS + 1):
                 traj = solve_once(margin, local)
-                ratios = traj.interval_ratios()
+                ratios = traj.interval_ratios(LOCAL_CHECK_PER_INTERVAL)
                 over = ratios > 1 + tolerance
                 if not over.any() or rounds == LOCAL_BACKOFFS:
                     break
