@@ -549,13 +549,9 @@ class Transcription:
             for rounds in range(LOCAL_BACKOFFS + 1):
                 traj = solve_once(margin, local)
                 ratios = traj.interval_ratios(LOCAL_CHECK_PER_INTERVAL)
-                over = ratios > 1 + tolerance
-                if not over.any() or rounds == LOCAL_BACKOFFS:
+                if np.all(ratios <= 1 + tolerance) or rounds == LOCAL_BACKOFFS:
                     break
-                # twice the excess: the optimizer rides the shrunk rows again, and an
-                # interval's excess falls only ~3x per round backed off by it once
-                excess = 1 + LOCAL_GAIN * (ratios[over] - 1)
-                local[over] = backed_off(margin + local[over], excess, tolerance) - margin
+                local = _local_margins(local, margin, ratios, tolerance)
             traj.info.local_backoffs, traj.info.local_margin = rounds, float(local.max())
             return traj
 
@@ -613,6 +609,21 @@ class Transcription:
             sdddd=U.ravel() if linear else None,
             jerk_jumps=self.control == "jump",
         )
+
+
+def _local_margins(local: np.ndarray, margin: float, ratios: np.ndarray, tolerance: float):
+    """The intervals' own margins after a plan whose dense check gave ``ratios`` (one per
+    interval): each interval over 1 + tolerance, and its two neighbours, backed off by
+    LOCAL_GAIN times the excess (:func:`backed_off`). Twice the excess, since the optimizer
+    rides the shrunk rows again and an interval's excess fell only ~3x per round backed off
+    by it once; the neighbours too, since the excess otherwise moves next door (the UR5's
+    joint velocities near the end: intervals 192, 194, 196 in turn)."""
+    excess = np.where(ratios > 1 + tolerance, ratios - 1, 0.0)
+    spread = np.maximum(excess, np.maximum(np.r_[excess[1:], 0.0], np.r_[0.0, excess[:-1]]))
+    grow = spread > 0
+    out = local.copy()
+    out[grow] = backed_off(margin + local[grow], 1 + LOCAL_GAIN * spread[grow], tolerance) - margin
+    return out
 
 
 def _data_digest(data, fractions: np.ndarray, control: str) -> str:
