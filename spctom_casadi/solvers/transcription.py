@@ -331,8 +331,9 @@ class Transcription:
     ) -> None:
         """``control``: the pseudo-jerk's representation (module docstring): "linear" in each
         interval and continuous (states s, sd, sdd, sddd, a constant pseudo-snap per interval;
-        the default, second order in the step) or "constant" per interval (the design card's
-        states s, sd, sdd, first order in the step).
+        the default, second order in the step), "constant" per interval (the design card's
+        states s, sd, sdd, first order in the step) or "jump" (linear, free to jump at the
+        nodes; measured, slower).
 
         ``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
         time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
@@ -696,7 +697,8 @@ def solve_ipopt(
     """Time-optimal SPCTOM by direct transcription, certified; with ``refine_tol``, the grid
     N doubles (warm-started from the last solution) until T changes by less than
     ``refine_tol`` relatively. ``tolerance``, ``max_backoffs``, ``max_time`` go to
-    :meth:`Transcription.solve`, ``options`` to :class:`Transcription`. ``info.mesh`` lists
+    :meth:`Transcription.solve`, ``options`` to :class:`Transcription` (e.g. ``control=
+    "constant"`` for the design card's piecewise-constant pseudo-jerk). ``info.mesh`` lists
     (N, T) of every solve."""
     _check_limits(limits, dynamics.n)
     start = initial_guess(dynamics, limits, guess)
