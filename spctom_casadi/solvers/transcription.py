@@ -1,22 +1,46 @@
 """SPCTOM to optimality: a direct transcription solved by Ipopt (thesis section 2.3.6).
 
-States x = (s, sd, sdd), control the pseudo-jerk u = sddd, piecewise constant on N intervals of
-equal length h = T / N, free final time T minimized (2.59-2.63, without the SMVLC, which the
-torque and jerk constraints imply). The triple integrator (2.61) is linear, so the
-discretization is exact:
+N intervals of equal length h = T / N, free final time T minimized (2.59-2.63, without the
+SMVLC, which the torque and jerk constraints imply). The pseudo-jerk sddd has two forms
+(``control``), each integrated exactly, since the chain of integrators is linear:
 
-    s+   = s + sd h + sdd h^2/2 + u h^3/6,   sd+ = sd + sdd h + u h^2/2,   sdd+ = sdd + u h.
+- ``"linear"`` (the default): states x = (s, sd, sdd, sddd), control the pseudo-snap
+  v = sdddd, constant per interval, so the pseudo-jerk is linear in each interval and
+  continuous at the nodes (the quadruple integrator: s quartic in t per interval);
+- ``"constant"`` (the design card's formulation): states x = (s, sd, sdd), control the
+  pseudo-jerk u, constant per interval (the triple integrator 2.61):
 
-Limits: torque ``A sdd + B sd^2 + Cg`` and jerk ``a u + b sd sdd + c sd^3 + d sd`` through the
-exact coefficient Function of :class:`PathDynamics`, at the start of every interval and at
-``check_points`` interior points (jerk also at the interval's end, since it jumps at nodes).
-Each constraint is normalized, ``(2 v - (hi + lo)) / (hi - lo)`` in [-1 + m, 1 - m], with the
-ranges as NLP *parameters*: a solve with other limits reuses the built solver.
+      s+ = s + sd h + sdd h^2/2 + u h^3/6,   sd+ = sd + sdd h + u h^2/2,   sdd+ = sdd + u h;
+
+- ``"jump"`` (measured, not recommended): linear in each interval and free to jump at the
+  nodes (x = (s, sd, sdd, sddd at the interval's start), no defect on sddd).
+
+Why linear is the default (docs/speed.md, "The mesh"): on an arc where a torque-rate limit
+is active, the rate ``a sddd + b sd sdd + c sd^3 + d sd`` moves along the interval through
+its state terms, so a constant pseudo-jerk must stay O(h) below the continuous optimum: the
+motion time converges at first order (elbow parabolic medium, N = 200: +0.73 % above the
+mesh-converged optimum; the rate dips 3.9 % of its limit inside the intervals). The linear
+form follows the arc to O(h^2): +0.057 % at N = 200 (second order; the dip 0.12 %), in
+about the same time (31 Ipopt iterations against 27, one local back-off), with ~the same
+NLP size (one state more per node). The jumping form is as accurate at N = 200 but takes
+45 iterations. (On the URDF arms, velocity-limited, the linear form gains nothing and takes
+1.1-2x the iterations: docs/speed.md.)
+
+Limits: torque ``A sdd + B sd^2 + Cg`` and jerk ``a sddd + b sd sdd + c sd^3 + d sd``
+through the exact coefficient Function of :class:`PathDynamics`, at the start of every
+interval and at ``check_points`` interior points; the jerk also at each interval's end where
+it may jump there (constant, jump), else at the last node. Each constraint is normalized,
+``(2 v - (hi + lo)) / (hi - lo)`` in [-1 + m_k, 1 - m_k] on interval k, with the ranges and
+margins m_k as NLP *parameters*: a solve with other limits reuses the built solver.
 
 Between-node safety (decision): interior check points (default 1, the midpoint), then the
-dense check of the returned Trajectory; if it fails by more than 0.1 %, the back-off m is
-raised to the measured excess and the NLP re-solved warm (at most ``max_backoffs`` times;
-:mod:`spctom_casadi.solvers.certify`, as every solver).
+dense check of the returned Trajectory, interval by interval. Where intervals break a limit
+by more than 0.1 %, their own margins m_k are raised (twice their excess) and the NLP is
+re-solved warm, at most :data:`LOCAL_BACKOFFS` times; what is still over goes to the uniform
+back-off of every solver (:mod:`spctom_casadi.solvers.certify`: every m_k raised to the
+measured excess, at most ``max_backoffs`` times). The local step matters for the linear
+form, whose rate can peak between the check points where the active limits switch: a uniform
+back-off would cost the whole motion that one interval's excess.
 """
 
 from __future__ import annotations
@@ -43,14 +67,29 @@ from spctom_casadi.problem.constraints import (
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
 from spctom_casadi.solvers.certify import (
+    DENSE_PER_INTERVAL,
     MAX_BACKOFFS,
     TOLERANCE,
     SolverInfo,
+    backed_off,
     certify_with_backoff,
 )
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.trajectory import Trajectory
 
+CONTROLS = ("linear", "constant", "jump")
+# Re-solves with a back-off local to the intervals whose dense check fails, before the
+# certificate's uniform back-off (which costs the whole motion the worst interval's excess:
+# elbow parabolic medium, linear form, N = 60: T +0.47 % uniform, +0.02 % local). Each is a
+# warm solve of 3-20 iterations; N = 200 takes 1, N = 60 and 100 took 5 and 3 (6 allowed:
+# an interval whose rate peaks between its check points needs a margin of ~15 %).
+LOCAL_BACKOFFS = 6
+LOCAL_GAIN = 2.0
+# The local check samples 4x denser than the certificate: the linear form's rate can peak
+# between the certificate's 9 points (tests/test_joint_limits.py at 16 points per interval:
+# 1.0020 with the local check at 8), so a plan that passes here passes there with room.
+LOCAL_CHECK_PER_INTERVAL = 4 * DENSE_PER_INTERVAL
+STATES = {"constant": 3, "linear": 4, "jump": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
 FAIL_STATUS = {
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
     "User_Requested_Stop": Status.INTERRUPTED,
@@ -65,6 +104,9 @@ class IpoptInfo(SolverInfo):
 
     intervals: int
     check_points: int
+    control: str = "constant"  # the pseudo-jerk: "linear" (continuous) or "constant"
+    local_backoffs: int = 0  # re-solves with a back-off on single intervals (last plan)
+    local_margin: float = 0.0  # the largest of those intervals' margins
     ipopt_status: str = ""
     ipopt_iterations: int = 0
     build_seconds: float = 0.0
@@ -174,30 +216,33 @@ def _row_matrices(co, limits: Limits, stack):
     return stack(*r2.coeffs), stack(*r3.coeffs)
 
 
-def _interval_function(K: ca.Function, r2: int, r3: int, fractions: np.ndarray) -> ca.Function:
-    """Defects and normalized row values of one interval (mapped over all N)."""
-    x0, x1 = ca.SX.sym("x0", 3), ca.SX.sym("x1", 3)
+def _interval_function(
+    K: ca.Function, r2: int, r3: int, fractions: np.ndarray, control: str = "linear"
+) -> ca.Function:
+    """Defects and normalized row values of one interval (mapped over all N).
+
+    ``control``: "constant", states (s, sd, sdd) and u the pseudo-jerk, whose rows are taken
+    at every fraction including the end (the jerk jumps at the nodes); "linear", states
+    (s, sd, sdd, sddd) and u the pseudo-snap, the jerk continuous, so its end row is the next
+    interval's start row (the last node's is :func:`_end_rows_function`)."""
+    nx = STATES[control]
+    x0, x1 = ca.SX.sym("x0", nx), ca.SX.sym("x1", nx)
     u, h = ca.SX.sym("u"), ca.SX.sym("h")
     mid2, rng2, mid3, rng3 = (
         ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))
     )
     second, third = [], []
     for k, f in enumerate(fractions):
-        s, sd, sdd = _advance(x0, u, f * h)
-        K2, K3 = K(s)
-        v2 = K2[:, 0] * sdd + K2[:, 1] * sd**2 + K2[:, 2] + K2[:, 3] * sd
-        v3 = (
-            K3[:, 0] * u
-            + K3[:, 1] * sd * sdd
-            + K3[:, 2] * sd**3
-            + K3[:, 3] * sd
-            + K3[:, 4] * sdd
-            + K3[:, 5] * sd**2
-        )
-        if k < len(fractions) - 1:  # second-order rows are continuous: end = next start
+        x = _advance(x0, u, f * h)
+        v2, v3 = _row_values(K, *x[:3], x[3] if nx == 4 else u)
+        interior = k < len(fractions) - 1  # continuous rows: end = next interval's start
+        if interior:
             second.append((2 * v2 - mid2) / rng2)
-        third.append((2 * v3 - mid3) / rng3)
+        if interior or control != "linear":
+            third.append((2 * v3 - mid3) / rng3)
     defect = ca.vertcat(*_advance(x0, u, h)) - x1
+    if control == "jump":
+        defect = defect[:3]
     return ca.Function(
         "interval",
         [x0, x1, u, h, mid2, rng2, mid3, rng3],
@@ -205,19 +250,48 @@ def _interval_function(K: ca.Function, r2: int, r3: int, fractions: np.ndarray) 
     )
 
 
-def _advance(x, u, tau):
-    """Exact state of the triple integrator after time tau with constant jerk u."""
-    s, sd, sdd = x[0], x[1], x[2]
-    return (
-        s + sd * tau + sdd * tau**2 / 2 + u * tau**3 / 6,
-        sd + sdd * tau + u * tau**2 / 2,
-        sdd + u * tau,
+def _end_rows_function(K: ca.Function, r3: int) -> ca.Function:
+    """The third-order rows at the last node of the linear control (x = (s, sd, sdd, sddd))."""
+    x, mid3, rng3 = ca.SX.sym("x", 4), ca.SX.sym("mid3", r3), ca.SX.sym("rng3", r3)
+    v3 = _row_values(K, x[0], x[1], x[2], x[3])[1]
+    return ca.Function("end_rows", [x, mid3, rng3], [(2 * v3 - mid3) / rng3])
+
+
+def _row_values(K: ca.Function, s, sd, sdd, sddd):
+    """The second- and third-order row values at one state (constraints.py's row forms
+    ``P sdd + Q sd^2 + R + S sd`` and ``a sddd + b sd sdd + c sd^3 + d sd + e sdd + f sd^2``,
+    thesis 2.31 and 2.37-2.41)."""
+    K2, K3 = K(s)
+    v2 = K2[:, 0] * sdd + K2[:, 1] * sd**2 + K2[:, 2] + K2[:, 3] * sd
+    v3 = (
+        K3[:, 0] * sddd
+        + K3[:, 1] * sd * sdd
+        + K3[:, 2] * sd**3
+        + K3[:, 3] * sd
+        + K3[:, 4] * sdd
+        + K3[:, 5] * sd**2
     )
+    return v2, v3
+
+
+def _advance(x, u, tau) -> list:
+    """Exact state of the chain of integrators after time tau with its last derivative u
+    constant (the triple integrator 2.61 for 3 states, the quadruple one for 4): component k
+    is ``sum_m x_m tau^(m-k) / (m-k)! + u tau^(n-k) / (n-k)!`` (m from k to n - 1)."""
+    n = x.numel()
+    coeffs = [x[m] for m in range(n)] + [u]
+    out = []
+    for k in range(n):  # Horner: c_k + tau (c_k+1 + tau / 2 (c_k+2 + ...))
+        value = coeffs[n]
+        for j in range(n - k - 1, -1, -1):
+            value = coeffs[k + j] + tau * value / (j + 1)
+        out.append(value)
+    return out
 
 
 @dataclass
 class _Layout:
-    """Where the steps H, states X and controls U sit in the decision vector.
+    """Where the steps H, states X (nx per node) and controls U sit in the decision vector.
 
     Each interval has its own step h_k, tied to its neighbours by the linear constraints
     h_{k+1} = h_k (so T = N h): with a single T variable the Hessian of the Lagrangian has a
@@ -225,12 +299,13 @@ class _Layout:
     """
 
     N: int
+    nx: int = 3
 
     def split(self, w):
-        N = self.N
+        N, nx = self.N, self.nx
         H = ca.reshape(w[:N], 1, N)
-        X = ca.reshape(w[N : N + 3 * (N + 1)], 3, N + 1)
-        U = ca.reshape(w[N + 3 * (N + 1) :], 1, N)
+        X = ca.reshape(w[N : N + nx * (N + 1)], nx, N + 1)
+        U = ca.reshape(w[N + nx * (N + 1) :], 1, N)
         return H, X, U
 
     def join(self, T, X, U) -> np.ndarray:
@@ -239,7 +314,7 @@ class _Layout:
 
     @property
     def size(self) -> int:
-        return 3 * (self.N + 1) + 2 * self.N
+        return self.nx * (self.N + 1) + 2 * self.N
 
 
 class Transcription:
@@ -254,8 +329,15 @@ class Transcription:
         ipopt_options: dict | None = None,
         limits: Limits | None = None,
         compile="auto",
+        control: str = "linear",
     ) -> None:
-        """``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
+        """``control``: the pseudo-jerk's representation (module docstring): "linear" in each
+        interval and continuous (states s, sd, sdd, sddd, a constant pseudo-snap per interval;
+        the default, second order in the step), "constant" per interval (the design card's
+        states s, sd, sdd, first order in the step) or "jump" (linear, free to jump at the
+        nodes; measured, slower).
+
+        ``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
         time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
 
         ``compile``: the NLP functions as cached compiled C (:mod:`.compiled`): ``"auto"``
@@ -264,19 +346,22 @@ class Transcription:
         ``info["nlp_code"]`` of every result says which ran."""
         if intervals < 4:
             raise ValueError(f"need at least 4 intervals, got {intervals}")
+        if control not in CONTROLS:
+            raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
         t0 = time.perf_counter()
-        self.dynamics, self.N, self.n = dynamics, intervals, dynamics.n
-        self.layout = _Layout(intervals)
+        self.dynamics, self.N, self.n, self.control = dynamics, intervals, dynamics.n, control
+        self.layout = _Layout(intervals, STATES[control])
         fractions = np.linspace(0.0, 1.0, check_points + 2)
         self.points = fractions.size
         self.template = limits or _default_template(self.n)
         self.last_solution: np.ndarray | None = None  # the start of a solve without a guess
+        self._local = (None, np.zeros(intervals))  # the last limits, their interval margins
         self.kinds = _kinds(self.template)
         self._fractions = fractions
         if coefficients == "spline":
             data = coefficient_data(dynamics, self.template)
             self._r, self._coefficients = data[3], functools.partial(spline_function, *data)
-            key_code = _data_digest(data, fractions)
+            key_code = _data_digest(data, fractions, control)
         else:
             K = coefficient_function(dynamics, self.template, coefficients)
             self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
@@ -288,7 +373,9 @@ class Transcription:
         """The Ipopt solver: from the cached library if there is one (then the CasADi graph
         of the NLP is never built: 26 -> 4 ms on the elbow), else from the graph."""
         N, (r2, r3) = self.N, self._r
-        self._ng = (4 * N - 1, N * r2 * (self.points - 1), N * r3 * self.points)
+        linear = self.control == "linear"
+        jerk_rows = (N * (self.points - 1) + 1) * r3 if linear else N * r3 * self.points
+        self._ng = ((3 + linear + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
         self._options = IPOPT_OPTIONS | options
         description = self._code_description(options, coefficients)
         self._source = NlpSource(lambda: self._graph[1], description, key_code, compile)
@@ -297,9 +384,14 @@ class Transcription:
         self._multipliers: tuple | None = None
 
     @functools.cached_property
+    def _K(self) -> ca.Function:
+        """s -> the row coefficients (built only when the NLP's graph is)."""
+        return self._coefficients()
+
+    @functools.cached_property
     def _interval(self) -> ca.Function:
         r2, r3 = self._r
-        return _interval_function(self._coefficients(), r2, r3, self._fractions)
+        return _interval_function(self._K, r2, r3, self._fractions, self.control)
 
     @property
     def symbols(self) -> NlpSymbols:
@@ -315,19 +407,34 @@ class Transcription:
     @functools.cached_property
     def _graph(self) -> tuple[NlpSymbols, dict]:
         """The NLP's CasADi graph: its symbols and the nlpsol dict."""
-        N, (r2, r3) = self.N, self._r
         w = ca.MX.sym("w", self.layout.size)
-        p = ca.MX.sym("p", 2 * r2 + 2 * r3 + 1)  # mid2, rng2, mid3, rng3, margin
+        p = ca.MX.sym("p", self.parameter_count)
         H, X, U = self.layout.split(w)
+        defect, torque, jerk = self.rows(H, X, U, p)
+        g = ca.vertcat(defect, ca.vec(H[1:] - H[:-1]), torque, jerk)
+        assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
+        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+
+    @property
+    def parameter_count(self) -> int:
+        """mid-sums and ranges of the second- and third-order rows, a margin per interval."""
+        r2, r3 = self._r
+        return 2 * r2 + 2 * r3 + self.N
+
+    def rows(self, H, X, U, p) -> tuple[ca.MX, ca.MX, ca.MX]:
+        """The defects, normalized torque rows and jerk rows of steps H, states X, controls U
+        with the parameters p (:meth:`parameters`), each a column, backed off per interval."""
+        N, (r2, r3) = self.N, self._r
         cuts = np.cumsum([0, r2, r2, r3, r3])
         prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
         defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
-        scale = 1 / (1 - p[-1])  # the back-off: |normalized value| <= 1 - margin
-        g = ca.vertcat(
-            ca.vec(defect), ca.vec(H[1:] - H[:-1]), scale * ca.vec(torque), scale * ca.vec(jerk)
-        )
-        assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
-        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+        # the back-off: |normalized value| <= 1 - margin_k on interval k
+        scale = ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
+        torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque, jerk))
+        if self.control == "linear":  # the jerk at the last node (the others: a start row)
+            end = _end_rows_function(self._K, r3)
+            jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
+        return ca.vec(defect), torque, jerk
 
     def _code_description(self, options: dict, coefficients: str) -> str:
         """What defines the generated C besides the interval Function: the grid, the
@@ -336,7 +443,7 @@ class Transcription:
         casadi_opts = {k: v for k, v in sorted(options.items()) if not k.startswith("ipopt.")}
         return (
             f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}_{'-'.join(self.kinds)}"
-            f"_{coefficients}_{casadi_opts}_{_source_hash()}"
+            f"_{self.control}_{coefficients}_{casadi_opts}_{_source_hash()}"
         )
 
     def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
@@ -359,24 +466,30 @@ class Transcription:
         return sol
 
     def _bounds(self, t_max: float):
-        N, lay = self.N, self.layout
+        N, lay, nx = self.N, self.layout, self.layout.nx
         lbx, ubx = np.full(lay.size, -np.inf), np.full(lay.size, np.inf)
         lbx[:N], ubx[:N] = 1e-3 / N, t_max / N
-        X_lb = np.tile([0.0, 0.0, -np.inf], (N + 1, 1))
-        X_ub = np.tile([1.0, np.inf, np.inf], (N + 1, 1))
-        X_lb[0] = X_ub[0] = [0, 0, 0]
-        X_lb[-1] = X_ub[-1] = [1, 0, 0]
-        lbx[N : N + 3 * (N + 1)], ubx[N : N + 3 * (N + 1)] = X_lb.ravel(), X_ub.ravel()
+        X_lb = np.tile([0.0, 0.0] + [-np.inf] * (nx - 2), (N + 1, 1))
+        X_ub = np.tile([1.0] + [np.inf] * (nx - 1), (N + 1, 1))
+        # rest to rest: s, sd, sdd fixed at both ends; the pseudo-jerk there is free
+        X_lb[0, :3] = X_ub[0, :3] = [0, 0, 0]
+        X_lb[-1, :3] = X_ub[-1, :3] = [1, 0, 0]
+        if self.control == "jump":  # the last node's jerk: in no row (the last start's is)
+            X_lb[-1, 3] = X_ub[-1, 3] = 0.0
+        states = slice(N, N + nx * (N + 1))
+        lbx[states], ubx[states] = X_lb.ravel(), X_ub.ravel()
         nd, nt, nj = self._ng
         lbg = np.r_[np.zeros(nd), -np.ones(nt + nj)]
         ubg = np.r_[np.zeros(nd), np.ones(nt + nj)]
         return lbx, ubx, lbg, ubg
 
-    def parameters(self, limits: Limits, margin: float) -> np.ndarray:
-        """NLP parameters: mid-sums and ranges of every row's bounds, and the back-off."""
+    def parameters(self, limits: Limits, margin) -> np.ndarray:
+        """NLP parameters: mid-sums and ranges of every row's bounds, and the back-off of
+        each interval (``margin`` a scalar for all, or one per interval)."""
         lo2, hi2, _ = second_order_bounds(limits)
         lo3, hi3, _ = third_order_bounds(limits)
-        return np.r_[hi2 + lo2, hi2 - lo2, hi3 + lo3, hi3 - lo3, margin]
+        margins = np.broadcast_to(np.asarray(margin, float), (self.N,))
+        return np.r_[hi2 + lo2, hi2 - lo2, hi3 + lo3, hi3 - lo3, margins]
 
     def solve(
         self,
@@ -392,8 +505,9 @@ class Transcription:
         (:func:`~spctom_casadi.solvers.certify.certify_with_backoff`: a back-off re-solve
         starts warm from the last solution).
 
-        Without a guess the last solution of this NLP is the start (a warm re-plan, e.g. with
-        new jerk limits). ``max_time`` bounds the motion time (default 100x the guess's): a
+        Without a guess the last solution of this NLP and its multipliers are the start (a
+        warm re-plan, e.g. with new jerk limits; with the same limits, also its intervals'
+        local margins). ``max_time`` bounds the motion time (default 100x the guess's): a
         problem with no motion below it is reported by Ipopt as infeasible and raised as
         PlanningError.
         """
@@ -409,10 +523,17 @@ class Transcription:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
         lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
         iterations, warm = 0, guess is None
+        # the intervals' own margins, kept over uniform back-offs. A warm re-plan with the
+        # same limits starts from the last solve's (its solution rides them: 1 iteration);
+        # any other solve from none, so that its answer is the cold start's
+        bounds = self.parameters(limits, 0.0)
+        same = guess is None and np.array_equal(bounds, self._local[0])
+        local = self._local[1].copy() if same else np.zeros(self.N)
 
-        def plan(margin: float) -> Trajectory:
+        def solve_once(margin: float, local: np.ndarray) -> Trajectory:
             nonlocal w0, iterations, warm
-            sol = self._solve_nlp(w0, self.parameters(limits, margin), (lbx, ubx, lbg, ubg), warm)
+            p = self.parameters(limits, margin + local)
+            sol = self._solve_nlp(w0, p, (lbx, ubx, lbg, ubg), warm)
             stats, warm = self._stats, True  # a back-off re-solve starts warm
             iterations += int(stats["iter_count"])
             info = self._info(stats, iterations, margin, time.perf_counter() - t0)
@@ -422,10 +543,25 @@ class Transcription:
             w0 = np.asarray(sol["x"]).ravel()  # a back-off re-solve starts from here
             return self.trajectory(w0, limits, info)
 
+        def plan(margin: float) -> Trajectory:
+            """Solved, then backed off locally: the intervals whose dense resampling breaks
+            a limit by more than the tolerance get their own margin (:func:`backed_off`
+            of their own excess), and the NLP is re-solved warm, at most LOCAL_BACKOFFS
+            times; what is still over is left to the uniform back-off of the certificate."""
+            nonlocal local
+            for rounds in range(LOCAL_BACKOFFS + 1):
+                traj = solve_once(margin, local)
+                ratios = traj.interval_ratios(LOCAL_CHECK_PER_INTERVAL)
+                if np.all(ratios <= 1 + tolerance) or rounds == LOCAL_BACKOFFS:
+                    break
+                local = _local_margins(local, margin, ratios, tolerance)
+            traj.info.local_backoffs, traj.info.local_margin = rounds, float(local.max())
+            return traj
+
         traj = certify_with_backoff(
             plan, max_backoffs=max_backoffs, tolerance=tolerance, progress=progress
         )
-        self.last_solution = w0.copy()
+        self.last_solution, self._local = w0.copy(), (bounds, local)
         return traj
 
     def _start(self, guess: Trajectory | None) -> np.ndarray:
@@ -437,6 +573,7 @@ class Transcription:
 
     def _info(self, stats: dict, iterations: int, margin: float, seconds: float) -> IpoptInfo:
         return IpoptInfo(
+            control=self.control,
             ipopt_status=stats["return_status"],
             ipopt_iterations=iterations,
             intervals=self.N,
@@ -448,17 +585,19 @@ class Transcription:
         )
 
     def initial_point(self, guess: Trajectory) -> np.ndarray:
-        """Decision vector from any Trajectory, sampled at N + 1 equal time steps."""
+        """Decision vector from any Trajectory, sampled at N + 1 equal time steps (the last
+        state variable's differences over a step give the control)."""
         T = guess.motion_time
         t = np.linspace(guess.t[0], guess.t[-1], self.N + 1)
-        s, sd, sdd, _ = guess.state(t)
+        s, sd, sdd, sddd = guess.state(t)
         sdd = np.r_[sdd[:-1], 0.0]
-        U = np.diff(sdd) / (T / self.N)
-        return self.layout.join(T, np.vstack([s, sd, sdd]), U)
+        X = np.vstack([s, sd, sdd, sddd][: self.layout.nx])
+        return self.layout.join(T, X, np.diff(X[-1]) / (T / self.N))
 
     def trajectory(self, w: np.ndarray, limits: Limits, info: IpoptInfo) -> Trajectory:
         H, X, U = (np.asarray(v) for v in self.layout.split(ca.DM(w)))
         t = np.r_[0.0, np.cumsum(H.ravel())]
+        linear = self.control != "constant"
         # Ipopt may relax the bound sd >= 0 by ~1e-8 (bound_relax_factor): clip it.
         return Trajectory(
             self.dynamics,
@@ -467,18 +606,36 @@ class Transcription:
             X[0],
             np.fmax(X[1], 0.0),
             X[2, :-1],
-            U.ravel(),
+            X[3, :-1] if linear else U.ravel(),
             "ipopt",
             info=info,
+            sdddd=U.ravel() if linear else None,
+            jerk_jumps=self.control == "jump",
         )
 
 
-def _data_digest(data, fractions: np.ndarray) -> str:
+def _local_margins(local: np.ndarray, margin: float, ratios: np.ndarray, tolerance: float):
+    """The intervals' own margins after a plan whose dense check gave ``ratios`` (one per
+    interval): each interval over 1 + tolerance, and its two neighbours, backed off by
+    LOCAL_GAIN times the excess (:func:`backed_off`). Twice the excess, since the optimizer
+    rides the shrunk rows again and an interval's excess fell only ~3x per round backed off
+    by it once; the neighbours too, since the excess otherwise moves next door (the UR5's
+    joint velocities near the end: intervals 192, 194, 196 in turn)."""
+    excess = np.where(ratios > 1 + tolerance, ratios - 1, 0.0)
+    spread = np.maximum(excess, np.maximum(np.r_[excess[1:], 0.0], np.r_[0.0, excess[:-1]]))
+    grow = spread > 0
+    out = local.copy()
+    out[grow] = backed_off(margin + local[grow], 1 + LOCAL_GAIN * spread[grow], tolerance) - margin
+    return out
+
+
+def _data_digest(data, fractions: np.ndarray, control: str) -> str:
     """A hash of what defines the interval code besides this module's source (in the
-    description): the spline's knots, values and live outputs, the row counts and the check
-    points' fractions. As the serialized interval Function would, without building it."""
+    description): the spline's knots, values and live outputs, the row counts, the check
+    points' fractions and the control's form. As the serialized interval Function would,
+    without building it."""
     grid, values, live, rows = data
-    digest = hashlib.sha256(repr((rows, values.shape)).encode())
+    digest = hashlib.sha256(repr((rows, values.shape, control)).encode())
     for array in (grid, values, live, fractions):
         digest.update(np.ascontiguousarray(array).tobytes())
     return digest.hexdigest()
@@ -542,7 +699,8 @@ def solve_ipopt(
     """Time-optimal SPCTOM by direct transcription, certified; with ``refine_tol``, the grid
     N doubles (warm-started from the last solution) until T changes by less than
     ``refine_tol`` relatively. ``tolerance``, ``max_backoffs``, ``max_time`` go to
-    :meth:`Transcription.solve`, ``options`` to :class:`Transcription`. ``info.mesh`` lists
+    :meth:`Transcription.solve`, ``options`` to :class:`Transcription` (e.g. ``control=
+    "constant"`` for the design card's piecewise-constant pseudo-jerk). ``info.mesh`` lists
     (N, T) of every solve."""
     _check_limits(limits, dynamics.n)
     start = initial_guess(dynamics, limits, guess)
