@@ -14,6 +14,7 @@ from spctom_casadi.solvers.ftm.phase_spline import (
     Motion,
     PhaseSpline,
     SplineProblem,
+    Steps,
     _march,
     phase_steps,
 )
@@ -97,7 +98,7 @@ def test_last_step_of_a_linear_stop_has_no_root():
     m = motion("linear", 250)
     h, sd_last = m.s[-1] - m.s[-2], m.sd[-2]
     sdd_arriving = m.sdd_end()[-2]  # what A-10 carries into node N-1
-    assert _march([h], [sd_last, 0.0], sdd_arriving, 1) is None
+    assert _march(Steps.of([0.0, h], [sd_last, 0.0]), sdd_arriving, 0, 1) is None
     # the recursion arrives near the curve's -k^2 ds, past the -(2/3) sd^2 / ds one step allows
     assert sdd_arriving < -2 / 3 * sd_last**2 / h
     # hence the closing step: constant deceleration, t = 2 ds / sd_{N-1} (the mirror of the start)

@@ -195,42 +195,74 @@ class Motion:
         return self.sdd + self.sddd * self.t
 
 
-def _march(h: list, sd: list, a: float, stop: int):
-    """Steps 0 .. stop-1 by A-8..A-10 from sdd_0 = a: lists (t, sdd, sddd) and the sdd reached
-    at node ``stop``, or None when a step is inadmissible. Each step: the smallest positive
-    root t of (sdd_i / 6) t^2 + ((2 sd_i + sd_{i+1}) / 3) t - h_i = 0 (A-8 and A-9 with the
-    jerk eliminated), in a form free of cancellation; none when the discriminant is negative,
-    or when sd(tau) dips below zero inside the step. A plain loop over Python floats: the
-    recursion is sequential, and numpy's per-call overhead would dominate."""
-    t, sdd, sddd = [0.0] * stop, [0.0] * stop, [0.0] * stop
-    sqrt = math.sqrt
-    for i in range(stop):
-        hi, sd0, sd1 = h[i], sd[i], sd[i + 1]
-        b = (2 * sd0 + sd1) / 3
-        disc = b * b + 2 * a * hi / 3
+@dataclass(frozen=True)
+class Steps:
+    """What the A-8..A-10 march needs of each step i of a grid (s, sd), computed once per sd
+    (vectorized) and held as lists of Python floats, which the sequential march reads fastest:
+    ``h2`` = 2 (s_{i+1} - s_i), ``b`` = (2 sd_i + sd_{i+1}) / 3, ``rise`` = sd_{i+1} - sd_i,
+    ``sd`` = sd_i. Each is the same floating-point operation the scalar form of A-8, A-9 does
+    (doubling is exact), so the march is bitwise that of the formulas written out per step."""
+
+    h2: list[float]
+    b: list[float]
+    rise: list[float]
+    sd: list[float]
+
+    @classmethod
+    def of(cls, s: np.ndarray, sd: np.ndarray) -> Steps:
+        s, sd = np.asarray(s, dtype=float), np.asarray(sd, dtype=float)
+        lo, hi = sd[:-1], sd[1:]
+        return cls(
+            (2 * np.diff(s)).tolist(), ((2 * lo + hi) / 3).tolist(), (hi - lo).tolist(), lo.tolist()
+        )
+
+
+def _march(steps: Steps, a: float, start: int, stop: int):
+    """Steps start .. stop-1 by A-8..A-10 from sdd_start = a: lists (t, sdd, sddd) and the sdd
+    reached at node ``stop``, or None when a step is inadmissible. Each step: the smallest
+    positive root t of (sdd_i / 6) t^2 + ((2 sd_i + sd_{i+1}) / 3) t - h_i = 0 (A-8 and A-9
+    with the jerk eliminated), in a form free of cancellation; none when the discriminant is
+    negative, or when sd(tau) dips below zero inside the step. A plain loop over Python
+    floats: the recursion is sequential, and numpy's per-call overhead would dominate."""
+    t, sdd, sddd = [], [], []
+    put_t, put_sdd, put_sddd, sqrt = t.append, sdd.append, sddd.append, math.sqrt
+    h2, b, rise, sd = steps.h2, steps.b, steps.rise, steps.sd
+    for i in range(start, stop):
+        bi, hi2 = b[i], h2[i]
+        disc = bi * bi + a * hi2 / 3  # b^2 + 2 a h / 3
         if disc < 0:
             return None
-        den = b + sqrt(disc)
+        den = bi + sqrt(disc)
         if den <= 0:
             return None
-        ti = 2 * hi / den
-        j = 2 * (sd1 - sd0 - a * ti) / (ti * ti)
-        if j > 0 and 0 < -a < j * ti and sd0 - a * a / (2 * j) < -1e-12:
+        ti = hi2 / den
+        j = 2 * (rise[i] - a * ti) / (ti * ti)
+        if j > 0 and 0 < -a < j * ti and sd[i] - a * a / (2 * j) < -1e-12:
             return None  # sd(tau), quadratic in tau, has its minimum inside and below 0
-        t[i], sdd[i], sddd[i] = ti, a, j
+        put_t(ti)
+        put_sdd(a)
+        put_sddd(j)
         a += j * ti  # A-10
     return t, sdd, sddd, a
 
 
-def _mode(sdd: list, curve: np.ndarray, sd: np.ndarray) -> float:
+class _Mode:
     """Amplitude J of the alternating (parasitic) mode of the A-10 recursion in sdd - curve,
     from its filtered second difference times sd^(1/3) (the mode keeps (-1)^i e_i sd_i^(1/3)
-    constant), averaged over the nodes N/8 .. N/4 (after the start has settled)."""
-    N = sd.size - 1
-    i = np.arange(max(2, N // 8), max(4, N // 4))
-    e = np.asarray(sdd[i[0] - 1 : i[-1] + 2]) - curve[i[0] - 1 : i[-1] + 2]
-    alt = (e[:-2] - 2 * e[1:-1] + e[2:]) / 4
-    return float(np.mean((-1.0) ** i * alt * np.cbrt(sd[i])))
+    constant), averaged over the nodes N/8 .. N/4 (after the start has settled). The weights
+    (-1)^i sd_i^(1/3) and the curve's window do not depend on the trial: computed once."""
+
+    def __init__(self, curve: np.ndarray, sd: np.ndarray) -> None:
+        N = sd.size - 1
+        i = np.arange(max(2, N // 8), max(4, N // 4))
+        self.window = slice(int(i[0]) - 1, int(i[-1]) + 2)
+        self.curve = curve[self.window]
+        self.weight = (-1.0) ** i * np.cbrt(sd[i])
+
+    def __call__(self, sdd: list) -> float:
+        e = np.asarray(sdd[self.window]) - self.curve
+        alt = (e[:-2] - 2 * e[1:-1] + e[2:]) / 4
+        return float(np.mean(alt * self.weight))
 
 
 def _next_start(p0, p1, lo, hi, slope: float | None) -> float:
@@ -246,21 +278,22 @@ def _next_start(p0, p1, lo, hi, slope: float | None) -> float:
     return max(v, 0.0)
 
 
-def _matched_march(h: list, sdl: list, sd: np.ndarray, curve: np.ndarray, hint):
+def _matched_march(steps: Steps, sd: np.ndarray, curve: np.ndarray, hint):
     """The march from the sdd_0 >= 0 that zeroes the parasitic mode (see :func:`phase_steps`),
     and the hint (sdd_0^2, dJ/d(sdd_0^2)) for the next call. Newton from ``hint`` (the last
     answer) if it is admissible, else a secant from 0 and a probe at a tenth of the curve's sdd
     at node 1; then secant steps in v = sdd_0^2, safeguarded by bisection once the root is
-    bracketed. The trials march only as far as :func:`_mode` looks, the winner then on to the
+    bracketed. The trials march only as far as :class:`_Mode` looks, the winner then on to the
     end. Returns (None, None) if no trial is admissible."""
     N = sd.size - 1
     # the mode's pseudo-jerk is ~ 2 J sd^(2/3) / ds: stop when that is 1e-4 of sdd's scale / ds
     tiny = 1e-4 / N * float(np.max(np.abs(curve))) * float(np.cbrt(np.max(sd)))
     stop = max(4, N // 4) + 1
+    mode = _Mode(curve, sd)
 
     def trial(v: float):
-        run = _march(h, sdl, math.sqrt(v), stop)
-        return v, run, (math.inf if run is None else _mode(run[1] + [run[3]], curve, sd))
+        run = _march(steps, math.sqrt(v), 0, stop)
+        return v, run, (math.inf if run is None else mode(run[1] + [run[3]]))
 
     p0 = p1 = trial(hint[0]) if hint else None
     slope = hint[1] if hint else None
@@ -284,7 +317,7 @@ def _matched_march(h: list, sdl: list, sd: np.ndarray, curve: np.ndarray, hint):
         return None, None
     best = min(good, key=lambda p: abs(p[2]))
     t, sdd, sddd, a_stop = best[1]
-    rest = _march(h[stop:], sdl[stop:], a_stop, N - 1 - stop)
+    rest = _march(steps, a_stop, stop, N - 1)
     if rest is None:
         return None, None
     return (t + rest[0], sdd + rest[1], sddd + rest[2], rest[3]), (best[0], slope)
@@ -305,18 +338,20 @@ def phase_steps(
     N = s.size - 1
     if N < 3 or sd[0] != 0 or sd[-1] != 0 or not np.all(sd[1:-1] > 0):
         return None
-    h, sdl = np.diff(s).tolist(), sd.tolist()
+    steps = Steps.of(s, sd)
     if curve_sdd is not None and N >= 16:
-        run, hint = _matched_march(h, sdl, sd, curve_sdd, hint)
+        run, hint = _matched_march(steps, sd, curve_sdd, hint)
     else:  # constant acceleration (linear) or constant jerk (jerk) from rest
-        run = _march(h, sdl, sdl[1] ** 2 / (2 * h[0]) if end_model == "linear" else 0.0, N - 1)
+        a0 = float(sd[1]) ** 2 / (2 * float(s[1] - s[0])) if end_model == "linear" else 0.0
+        run = _march(steps, a0, 0, N - 1)
     if run is None:
         return None
     t, sdd, sddd, a = run
-    last = _march(h[-1:], sdl[-2:], a, 1) if end_model == "jerk" else None
+    last = _march(steps, a, N - 1, N) if end_model == "jerk" else None
     if last is None:
-        last = _closing_step(h[-1], sdl[-2], end_model)
-        a_last = -sdl[-2] / last[0] - last[1] * last[0] / 2  # A-8 with sd_N = 0
+        h_last, sd_last = float(s[-1] - s[-2]), float(sd[-2])
+        last = _closing_step(h_last, sd_last, end_model)
+        a_last = -sd_last / last[0] - last[1] * last[0] / 2  # A-8 with sd_N = 0
     else:  # an A-8, A-9 step into rest
         last, a_last = (last[0][0], last[2][0]), a
     t.append(last[0])
@@ -382,7 +417,8 @@ class SplineProblem:
         self._basis[[0, -1]] = 0.0  # rest at both ends, exactly
         self._slope = spline.basis(s, 1) * self.scale if cancel_mode else None
         co = dynamics.evaluate(s)  # once: the grid is fixed, the coefficients do not depend on x
-        self._start, self._end = co.slice(slice(None, -1)), co.slice(slice(1, None))
+        N = s.size - 1  # the rows of :meth:`values`: every step's start node, then its end node
+        self._ends = co.slice(np.r_[np.arange(N), np.arange(1, N + 1)])
         self.evaluations = 0
         self._key, self._motion, self._hint = None, None, None
 
@@ -410,12 +446,10 @@ class SplineProblem:
 
     def values(self, m: Motion) -> tuple[np.ndarray, np.ndarray]:
         """Torques (2.37) and torque rates (2.31) at both ends of every step, shape (2N, n)."""
-        sd0, sd1, sdd1 = m.sd[:-1], m.sd[1:], m.sdd_end()
-        torque = np.vstack([self._start.torque(sd0, m.sdd), self._end.torque(sd1, sdd1)])
-        rate = np.vstack(
-            [self._start.torque_rate(sd0, m.sdd, m.sddd), self._end.torque_rate(sd1, sdd1, m.sddd)]
-        )
-        return torque, rate
+        sd = np.concatenate([m.sd[:-1], m.sd[1:]])
+        sdd = np.concatenate([m.sdd, m.sdd_end()])
+        sddd = np.concatenate([m.sddd, m.sddd])
+        return self._ends.torque(sd, sdd), self._ends.torque_rate(sd, sdd, sddd)
 
     def ratios(self, m: Motion) -> tuple[np.ndarray, np.ndarray]:
         """Per joint, the worst torque and torque-rate ratios at the grid nodes (A-11..A-14)."""
