@@ -419,6 +419,11 @@ class SplineProblem:
         co = dynamics.evaluate(s)  # once: the grid is fixed, the coefficients do not depend on x
         N = s.size - 1  # the rows of :meth:`values`: every step's start node, then its end node
         self._ends = co.slice(np.r_[np.arange(N), np.arange(1, N + 1)])
+        rows = 2 * N  # the limits per entry of those rows flattened (joint fastest)
+        self._row_limits = [
+            (np.tile(limits.torque_min, rows), np.tile(limits.torque_max, rows)),
+            (np.tile(limits.jerk_min, rows), np.tile(limits.jerk_max, rows)),
+        ]
         self.evaluations = 0
         self._key, self._motion, self._hint = None, None, None
 
@@ -466,10 +471,13 @@ class SplineProblem:
         m = self.motion(x)
         if m is None:
             return np.full(2, -math.inf)
-        torque, rate, lim = *self.values(m), self.limits
+        torque, rate = self.values(m)
+        # one row of all samples and joints: numpy's max along a 2- or 3-long axis costs
+        # more than the whole rest of the constraints; the ratios themselves are the same
+        (t_lo, t_hi), (j_lo, j_hi) = self._row_limits
         worst = (
-            limit_ratio(torque, lim.torque_min, lim.torque_max).max(),
-            limit_ratio(rate, lim.jerk_min, lim.jerk_max).max(),
+            limit_ratio(torque.reshape(1, -1), t_lo, t_hi)[0],
+            limit_ratio(rate.reshape(1, -1), j_lo, j_hi)[0],
         )
         return 1.0 - np.array(worst) / (1.0 - self.margin)
 
