@@ -7,6 +7,7 @@ import hashlib
 import json
 import sys
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field, is_dataclass
 from functools import cache
 from pathlib import Path
@@ -21,7 +22,7 @@ from spctom_casadi import (
     solvers,
 )
 from spctom_casadi.atomic import atomic_write
-from spctom_casadi.errors import PlanningError
+from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.model.files import model_file
 
 # Thesis figures (docs/method.md#thesis-numbers), keyed by (path, knots, limit set).
@@ -85,20 +86,22 @@ class StudyContext:
         self, method: str, path: str, limits: str | None, scale: float = 1.0, **kwargs
     ) -> Trajectory | PlanningError:
         """A solve, cached on disk by its arguments, the model files' contents and the package
-        version (studies share solutions); a cached plan is re-certified before it is used."""
+        version (studies share solutions); a cached plan is re-certified before it is used.
+        A solver's failure is cached too (its status and message), so that a study reading
+        the result of a :class:`Part` that failed does not solve it a second time."""
         dyn, lim = problem(path), problem_limits(path, limits, scale)
-        key = json.dumps(
-            [method, path, limits, scale, sorted(kwargs.items()), model_digest(path), __version__],
-            default=str,
-        )
-        cache = self.out / "cache" / (hashlib.sha1(key.encode()).hexdigest()[:16] + ".npz")
+        cache = self.out / "cache" / (solve_key(method, path, limits, scale, kwargs) + ".npz")
+        failed = cache.with_suffix(".error.json")
         cached = self._cached(cache, dyn, lim)
+        cached = _cached_error(failed) if cached is None else cached
         if cached is not None:
             return cached
         self.progress(f"  solving {method} {path} {limits} x{scale:g} {kwargs or ''}")
         try:
             traj = solvers.solve(method, dyn, lim, **kwargs)
         except PlanningError as err:
+            with atomic_write(failed) as fh:
+                json.dump({"status": err.status.value, "message": err.message}, fh)
             return err
         traj.save(cache)
         return traj
@@ -120,6 +123,53 @@ class StudyContext:
         self.progress(f"  warning: cache {cache} {reason}; solving again")
         cache.unlink(missing_ok=True)
         return None
+
+
+def _cached_error(file: Path) -> PlanningError | None:
+    """The cached failure of a solve, or None when there is none (or it is unreadable)."""
+    try:
+        record = json.loads(file.read_text())
+        return PlanningError(Status(record["status"]), record["message"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def solve_key(method: str, path: str, limits: str | None, scale: float, kwargs: dict) -> str:
+    """The cache key of a solve: its arguments, the model files' contents, the version."""
+    key = json.dumps(
+        [method, path, limits, scale, sorted(kwargs.items()), model_digest(path), __version__],
+        default=str,
+    )
+    return hashlib.sha1(key.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Part:
+    """A piece of a study that runs as its own task on the batch engine, before the study:
+    ``fn(ctx, *args)`` (a module-level function, so that a worker can be sent it), after the
+    parts named in ``after``. Its results reach the study through the disk cache of
+    :meth:`StudyContext.solve`, so a study computes the same with or without its parts
+    (``spctom study`` runs them on both cores; ``python -m`` runs the study alone)."""
+
+    key: str
+    fn: Callable
+    args: tuple = ()
+    after: tuple[str, ...] = ()
+    label: str = ""  # what the progress lines call it
+
+
+def _solve_part(ctx: StudyContext, method, path, limits, scale, kwargs) -> None:
+    ctx.solve(method, path, limits, scale, **kwargs)
+
+
+def solve_part(
+    method: str, path: str, limits: str | None, scale: float = 1.0, after=(), **kwargs
+) -> Part:
+    """The :class:`Part` of one ``ctx.solve(method, path, limits, scale, **kwargs)``, keyed by
+    its cache key (two studies listing the same solve share one task)."""
+    key = solve_key(method, path, limits, scale, kwargs)
+    label = f"{method} {path} {limits} x{scale:g} {kwargs or ''}".rstrip()
+    return Part(key, _solve_part, (method, path, limits, scale, kwargs), tuple(after), label)
 
 
 @cache

@@ -19,20 +19,21 @@ and 4.11.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 from spctom_casadi.studies.common import (
     ROBOT_OF,
     THESIS_SPCTOM,
+    Part,
     StudyContext,
     problem,
     problem_limits,
+    solve_part,
 )
 
 from spctom_casadi.errors import PlanningError
-from spctom_casadi.solvers.ftm.method import normalizers, reference_pctom, solve_ftm
+from spctom_casadi.solvers.ftm.method import normalizers, reference_pctom
 from spctom_casadi.solvers.ftm.phase_spline import PhaseSpline, SplineProblem
 from spctom_casadi.trajectory import Trajectory
 
@@ -93,40 +94,45 @@ def fixed_rows(grids) -> list[list]:
     return rows
 
 
-def refined_rows(ctx: StudyContext, grids, best: dict) -> list[list]:
+REFINED_KW = {"knots": list(TABLE_4_3), "reference_intervals": 250, "restarts": 0}
+
+
+def refined(ctx: StudyContext, model: str, n: int) -> Trajectory | PlanningError | None:
+    """The FTM on ``n`` intervals from the 250-grid optimum of the table run (parabolic,
+    medium, ``model``; its knots and normalizers kept); None if that run has no optimum."""
+    best = ctx.solve("ftm", "parabolic", "medium", **_table_kw(*_TABLE_PARABOLIC[model]))
+    if not isinstance(best, Trajectory):
+        return None
+    x0 = [float(v) for v in best.info.x]
+    kw = REFINED_KW | {"intervals": n, "starts": [x0], "end_model": model}
+    return ctx.solve("ftm", "parabolic", "medium", **kw)
+
+
+def _refined_part(ctx: StudyContext, model: str, n: int) -> None:
+    refined(ctx, model, n)
+
+
+def refined_rows(ctx: StudyContext, grids) -> list[list]:
     """The FTM from the 250-grid optimum on each grid (knots and normalizers of the 250 grid)."""
     rows = []
-    dyn, lim = problem("parabolic"), problem_limits("parabolic", "medium")
     for model in END_MODELS:
-        x0 = best.get(model)
-        if x0 is None:
-            continue
         for n in grids:
-            ctx.progress(f"ftm grid study: {model}, {n} intervals")
-            t0 = time.perf_counter()
-            try:
-                tr = solve_ftm(
-                    dyn,
-                    lim,
-                    knots=list(TABLE_4_3),
-                    intervals=n,
-                    reference_intervals=250,
-                    starts=[x0],
-                    restarts=0,
-                    end_model=model,
-                )
-            except PlanningError as err:
-                rows.append([model, n, f"{err.status.value}", None, None, None, None])
+            tr = refined(ctx, model, n)
+            if tr is None:
                 continue
+            if isinstance(tr, PlanningError):
+                rows.append([model, n, f"{tr.status.value}", None, None, None, None])
+                continue
+            info = tr.info
             rows.append(
                 [
                     model,
                     n,
                     tr.motion_time,
-                    tr.info.x[0],
-                    tr.info.x[-1],
-                    tr.info.evaluations,
-                    time.perf_counter() - t0,
+                    info.x[0],
+                    info.x[-1],
+                    info.evaluations,
+                    info.solve_seconds,
                 ]
             )
     return rows
@@ -150,26 +156,57 @@ def variants(quick: bool) -> list[tuple]:
     return out
 
 
+def _table_kw(path: str, knots, label: str, extra: dict) -> dict:
+    grid = THESIS_GRID[ROBOT_OF[path]]
+    return {"knots": list(knots), "intervals": grid, "end_model": label.split(",")[0]} | extra
+
+
+_TABLE_PARABOLIC = {m: ("parabolic", TABLE_4_3, m, {}) for m in END_MODELS}
+
+
+def _table_cases(quick: bool) -> list[tuple]:
+    """(path, knots count, limit set, end model label, solve_ftm keywords) of every table run."""
+    return [
+        (path, p, name, label, _table_kw(path, knots, label, extra))
+        for path, p, knots, label, extra in variants(quick)
+        for name in (SETS[:1] if quick else SETS)
+    ]
+
+
 def table_runs(ctx: StudyContext, quick: bool) -> list[dict]:
     """The full multi-start for every case, limit set and end model (cached by ctx.solve)."""
-    runs = []
-    for path, p, knots, label, extra in variants(quick):
-        grid = THESIS_GRID[ROBOT_OF[path]]
-        for name in SETS[:1] if quick else SETS:
-            kw = {"knots": list(knots), "intervals": grid, "end_model": label.split(",")[0]} | extra
-            runs.append(
-                {
-                    "path": path,
-                    "p": p,
-                    "set": name,
-                    "model": label,
-                    "grid": grid,
-                    "result": ctx.solve("ftm", path, name, **kw),
-                    "thesis": THESIS_SPCTOM[(path, p, name)],
-                    "ipopt": _ipopt(ctx, path, name),
-                }
-            )
-    return runs
+    return [
+        {
+            "path": path,
+            "p": p,
+            "set": name,
+            "model": label,
+            "grid": kw["intervals"],
+            "result": ctx.solve("ftm", path, name, **kw),
+            "thesis": THESIS_SPCTOM[(path, p, name)],
+            "ipopt": _ipopt(ctx, path, name),
+        }
+        for path, p, name, label, kw in _table_cases(quick)
+    ]
+
+
+def parts() -> list[Part]:
+    """The study's solves as parts (studies/runner.py runs them on every worker first): the
+    table runs with their Ipopt references, then the refined grids, each after its table run."""
+    out, ipopt = [], {}
+    for path, _, name, _, kw in _table_cases(False):
+        out.append(solve_part("ftm", path, name, **kw))
+        ipopt.setdefault((path, name), solve_part("ipopt", path, name))
+    firsts = {
+        m: solve_part("ftm", "parabolic", "medium", **_table_kw(*_TABLE_PARABOLIC[m])).key
+        for m in END_MODELS
+    }
+    refined_parts = [
+        Part(f"ftm_refined:{m}:{n}", _refined_part, (m, n), (firsts[m],), f"ftm refined {m} N={n}")
+        for m in END_MODELS
+        for n in sorted(GRIDS, reverse=True)  # the longest first: the workers finish together
+    ]
+    return out + list(ipopt.values()) + refined_parts
 
 
 def table_rows(runs: list[dict]) -> list[list]:
@@ -227,15 +264,10 @@ def run(ctx: StudyContext) -> str:
         fixed,
     )
     exact = integral_time(fixed_problem("jerk", 100), X_FIXED)
-    best = {
-        r["model"]: np.array(r["result"].info.x)
-        for r in runs
-        if r["path"] == "parabolic" and r["set"] == "medium" and isinstance(r["result"], Trajectory)
-    }
     md2 = ctx.table(
         "ftm_refined_optimum",
         ["end model", "grid N", "T_opt [s]", "x_0 (slope)", "x_f (slope)", "motions", "seconds"],
-        refined_rows(ctx, grids, best),
+        refined_rows(ctx, grids),
     )
     return _text(fixed, exact) + md1 + "\n" + md2 + "\n" + md3
 

@@ -35,8 +35,10 @@ from spctom_casadi.studies.common import (
     ROBOT_OF,
     THESIS_PCTOM,
     THESIS_SPCTOM,
+    Part,
     StudyContext,
     main_for,
+    solve_part,
 )
 
 from spctom_casadi.analysis import plots
@@ -88,29 +90,48 @@ def _time(result) -> float:
     return result.motion_time if isinstance(result, Trajectory) else float("nan")
 
 
+def _solves(path: str, quick: bool) -> dict[str, dict]:
+    """The arguments (method, path, limits, scale, options) of every solve of one path, by
+    role and key: the PCTOMs per grid, the SPCTOM per scale, the FTM at scales 1 and 10 and
+    the refined grids (the last two in a full run only)."""
+    scales, N = (QUICK_SCALES, 100) if quick else (SCALES, 400)
+    grids = QUICK_PCTOM_GRIDS if quick else PCTOM_GRIDS
+    out = {
+        "pctom": {n: ("pctom", path, "high", 1.0, {"intervals": n}) for n in grids},
+        "ipopt": {k: ("ipopt", path, "high", float(k), {"intervals": N}) for k in scales},
+    }
+    if not quick:
+        out["ftm"] = {
+            k: ("ftm", path, "high", float(k), {"knots": FTM_KNOTS[path]}) for k in FTM_SCALES
+        }
+        out["refined"] = {n: ("ipopt", path, "high", 1000.0, {"intervals": n}) for n in REFINED}
+    return out
+
+
+def parts() -> list[Part]:
+    """Every solve of the full run as a part (studies/runner.py spreads them over the workers)."""
+    return [
+        solve_part(m, p, lim, k, **kw)
+        for path in PATHS
+        for role in _solves(path, False).values()
+        for m, p, lim, k, kw in role.values()
+    ]
+
+
 def solve_path(ctx: StudyContext, path: str) -> PathRun:
     """The PCTOMs, the SPCTOM per scale, FTM at scales 1 and 10 and the refined grids."""
-    scales, N = (QUICK_SCALES, 100) if ctx.quick else (SCALES, 400)
-    grids = QUICK_PCTOM_GRIDS if ctx.quick else PCTOM_GRIDS
     ctx.progress(f"jerk_convergence: {path}")
-    pctom = {n: ctx.solve("pctom", path, "high", intervals=n) for n in grids}
-    for r in pctom.values():
+    got = {
+        role: {key: ctx.solve(m, p, lim, k, **kw) for key, (m, p, lim, k, kw) in args.items()}
+        for role, args in _solves(path, ctx.quick).items()
+    }
+    for r in got["pctom"].values():
         if isinstance(r, PlanningError):
             raise r  # no reference, no study: the PCTOM solves every thesis case
-    ipopt = {k: ctx.solve("ipopt", path, "high", float(k), intervals=N) for k in scales}
-    run = PathRun(path, pctom, ipopt, N)
-    if not ctx.quick:
-        run.ftm = {k: _ftm(ctx, path, k) for k in FTM_SCALES}
-        run.refined = {n: ctx.solve("ipopt", path, "high", 1000.0, intervals=n) for n in REFINED}
+    N = 100 if ctx.quick else 400
+    run = PathRun(path, got["pctom"], got["ipopt"], N)
+    run.ftm, run.refined = got.get("ftm", {}), got.get("refined", {})
     return run
-
-
-def _ftm(ctx: StudyContext, path: str, scale: float):
-    """The thesis method if its module exists yet, else the string that says it does not."""
-    try:
-        return ctx.solve("ftm", path, "high", float(scale), knots=FTM_KNOTS[path])
-    except ImportError:
-        return "FTM: not available"
 
 
 def _ftm_cell(run: PathRun, scale: float) -> str | float:

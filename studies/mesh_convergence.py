@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from spctom_casadi.studies.common import StudyContext, main_for
+from spctom_casadi.studies.common import Part, StudyContext, main_for, solve_part
 
 from spctom_casadi.analysis import plots
 from spctom_casadi.errors import PlanningError
@@ -13,6 +13,11 @@ TITLE = "Ipopt transcription: mesh convergence T(N)"
 GRIDS = (50, 100, 200, 400, 800, 1600)
 QUICK_GRIDS = (25, 50)
 CASES = (("parabolic", "medium"), ("circular", "medium"), ("line", "medium"))
+
+
+def parts() -> list[Part]:
+    """Every solve of the full run as a part (studies/runner.py spreads them over the workers)."""
+    return [solve_part("ipopt", path, lim, intervals=N) for path, lim in CASES for N in GRIDS]
 
 
 def _rows(ctx: StudyContext, path: str, limits: str, grids) -> list[list]:

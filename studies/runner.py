@@ -36,15 +36,49 @@ def _run_one(name: str, out: str) -> tuple[str, str, float]:
     return name, f"## {module.TITLE}\n\n{body}\n", seconds
 
 
-def _run_on_engine(names, out: str, workers: int | None, scheduler):
-    """(name, result) of every study as it finishes; a study's error is raised."""
+def _parts(name: str) -> list:
+    """The study's parts (:class:`~spctom_casadi.studies.common.Part`: its solves, each a task
+    of its own, so that one long study spreads over every worker); [] if it lists none."""
+    module = importlib.import_module(f"spctom_casadi.studies.{name}")
+    return list(module.parts()) if hasattr(module, "parts") else []
+
+
+def _run_part(fn, args: tuple, out: str) -> float:
+    from spctom_casadi.studies.common import StudyContext
+
+    t0 = time.perf_counter()
+    fn(StudyContext(Path(out)), *args)
+    return time.perf_counter() - t0
+
+
+def _tasks(names, out: str) -> tuple[list[Task], dict[str, str]]:
+    """Every study's parts (one task per distinct solve), then the studies, each after its
+    parts; and a label per task key for the progress lines."""
     order = [n for n in LONGEST_FIRST if n in names] + [n for n in names if n not in LONGEST_FIRST]
-    tasks = [Task(n, _run_one, (n, out), AFTER.get(n, ())) for n in order]
-    with Engine(min(workers or 2, len(names)), scheduler) as engine:
-        for task, result, error in engine.run(tasks):
+    parts: dict[str, Task] = {}
+    studies, labels = [], {n: f"study {n}" for n in names}
+    for name in order:
+        own = _parts(name)
+        for p in own:
+            parts.setdefault(p.key, Task(p.key, _run_part, (p.fn, p.args, out), p.after))
+            labels.setdefault(p.key, f"{name}: {p.label or p.key}")
+        after = AFTER.get(name, ()) + tuple(p.key for p in own)
+        studies.append(Task(name, _run_one, (name, out), after))
+    return [*parts.values(), *studies], labels
+
+
+def _run_on_engine(names, out: str, workers: int | None, scheduler, progress=print):
+    """(name, result) of every study as it finishes, a progress line per finished part; a
+    task's error is raised."""
+    tasks, labels = _tasks(names, out)
+    with Engine(min(workers or 2, len(tasks)), scheduler) as engine:
+        for done, (task, result, error) in enumerate(engine.run(tasks), start=1):
             if error is not None:
-                raise RuntimeError(f"study {task.key} failed: {error}") from error
-            yield task.key, result
+                raise RuntimeError(f"{labels[task.key]} failed: {error}") from error
+            if task.key in names:
+                yield task.key, result
+            else:
+                progress(f"[{done}/{len(tasks)}] {labels[task.key]}: {result:.0f} s")
 
 
 def run_studies(
@@ -58,7 +92,7 @@ def run_studies(
         raise ValueError(f"unknown study {unknown[0]!r}; choose one of {STUDIES} or 'all'")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    results = dict(_run_on_engine(names, str(out), workers, scheduler))
+    results = dict(_run_on_engine(names, str(out), workers, scheduler, progress))
     results = [results[n] for n in names]
     total = time.perf_counter() - t0
     sections = "".join(text for _, text, _ in results)

@@ -437,15 +437,43 @@ def _fake_study(name: str, out: str) -> tuple[str, str, float]:
     return name, f"## {name}\n\nbody of {name}\n", 0.0
 
 
+def _fake_part(ctx, key: str) -> None:
+    with open(ctx.out / "runs", "a") as fh:
+        fh.write(f"{key}\n")
+    _stamp(str(ctx.out), key, 0.3)
+
+
+def _fake_parts(name: str) -> list:
+    """Two parts of the FTM study (one after the other) and one the mesh study shares."""
+    from spctom_casadi.studies.common import Part
+
+    shared = Part("shared", _fake_part, ("shared",))
+    if name == "ftm_grid_sensitivity":
+        return [Part("p1", _fake_part, ("p1",)), Part("p2", _fake_part, ("p2",), ("p1",)), shared]
+    return [shared] if name == "mesh_convergence" else []
+
+
 def test_study_runner_runs_every_study_once_on_the_engine(tmp_path, monkeypatch):
-    """`spctom study all` on two local workers: each study once, the thesis tables only
-    after the FTM study whose cached solves they read, every section in the report."""
+    """`spctom study all` on two local workers: each study once, after its parts (each part
+    once, even when two studies list it; a part after the parts it names), the thesis tables
+    only after the FTM study whose cached solves they read, every section in the report."""
     from spctom_casadi.studies import runner
 
     monkeypatch.setattr(runner, "_run_one", _fake_study)  # forked workers inherit it
-    assert runner.run_studies("all", tmp_path, progress=lambda m: None, workers=2) == 0
-    stamps = {n: [float(v) for v in (tmp_path / n).read_text().split()] for n in runner.STUDIES}
+    monkeypatch.setattr(runner, "_parts", _fake_parts)
+    lines = []
+    assert runner.run_studies("all", tmp_path, progress=lines.append, workers=2) == 0
+    keys = [*runner.STUDIES, "p1", "p2", "shared"]
+    stamps = {n: [float(v) for v in (tmp_path / n).read_text().split()] for n in keys}
     assert stamps["thesis_tables"][0] >= stamps["ftm_grid_sensitivity"][1]
+    assert stamps["p2"][0] >= stamps["p1"][1]
+    for part in ("p1", "p2", "shared"):
+        assert stamps["ftm_grid_sensitivity"][0] >= stamps[part][1]
+    assert stamps["mesh_convergence"][0] >= stamps["shared"][1]
+    assert sorted((tmp_path / "runs").read_text().split()) == ["p1", "p2", "shared"]
+    # one progress line per part, counting every task
+    total = len(runner.STUDIES) + 3
+    assert sum(f"/{total}] " in line for line in lines) == 3, lines
     report = (tmp_path / "report.md").read_text()
     assert all(report.count(f"body of {n}\n") == 1 for n in runner.STUDIES)
 
