@@ -112,10 +112,11 @@ def _refined_part(ctx: StudyContext, model: str, n: int) -> None:
     refined(ctx, model, n)
 
 
-def refined_rows(ctx: StudyContext, grids) -> list[list]:
-    """The FTM from the 250-grid optimum on each grid (knots and normalizers of the 250 grid)."""
+def refined_rows(ctx: StudyContext, grids, models) -> list[list]:
+    """The FTM from the 250-grid optimum on each grid (knots and normalizers of the 250 grid),
+    for the end ``models`` whose table runs include that optimum."""
     rows = []
-    for model in END_MODELS:
+    for model in models:
         for n in grids:
             tr = refined(ctx, model, n)
             if tr is None:
@@ -209,6 +210,13 @@ def parts() -> list[Part]:
     return out + list(ipopt.values()) + refined_parts
 
 
+def _is_first(run: dict) -> bool:
+    """The parabolic medium table run of an end model: where the refined grids start from."""
+    return (run["path"], run["set"], run["model"]) in [
+        ("parabolic", "medium", m) for m in END_MODELS
+    ]
+
+
 def table_rows(runs: list[dict]) -> list[list]:
     """path, knots, limits, end model, grid, T, thesis, T/thesis - 1, Ipopt, T/Ipopt, per-start
     times of the four starts and of the three restarts (Tables 4.4-4.6)."""
@@ -267,7 +275,7 @@ def run(ctx: StudyContext) -> str:
     md2 = ctx.table(
         "ftm_refined_optimum",
         ["end model", "grid N", "T_opt [s]", "x_0 (slope)", "x_f (slope)", "motions", "seconds"],
-        refined_rows(ctx, grids),
+        refined_rows(ctx, grids, [r["model"] for r in runs if _is_first(r)]),
     )
     return _text(fixed, exact) + md1 + "\n" + md2 + "\n" + md3
 

@@ -188,3 +188,93 @@ def test_bad_spline_inputs():
         PhaseSpline([0.0, 0.5])
     with pytest.raises(ValueError, match="end_model"):
         PhaseSpline([0.5], "quadratic")
+
+
+def scalar_steps(s: np.ndarray, sd: np.ndarray, a: float, stop: int):
+    """A-8..A-10 written out per step, an independent reference for the vectorized set-up of
+    the march (:class:`Steps`): the smallest positive root of (sdd/6) t^2 + ((2 sd_i +
+    sd_{i+1})/3) t - h = 0 (as 2 h / (b + sqrt(b^2 + 2 sdd h / 3))), the jerk from A-8, the
+    next sdd from A-10; None where a step has no root or sd dips below 0 inside it."""
+    t, sdd, sddd = [], [], []
+    for i in range(stop):
+        h, sd0, sd1 = float(s[i + 1] - s[i]), float(sd[i]), float(sd[i + 1])
+        b = (2 * sd0 + sd1) / 3
+        disc = b * b + 2 * a * h / 3
+        if disc < 0 or b + math.sqrt(disc) <= 0:
+            return None
+        ti = 2 * h / (b + math.sqrt(disc))
+        j = 2 * (sd1 - sd0 - a * ti) / (ti * ti)
+        if j > 0 and 0 < -a < j * ti and sd0 - a * a / (2 * j) < -1e-12:
+            return None
+        t.append(ti), sdd.append(a), sddd.append(j)
+        a = a + j * ti
+    return t, sdd, sddd, a
+
+
+def test_march_equals_the_steps_written_out():
+    """The march reads per-step constants computed by numpy once per sd; each is the same
+    IEEE operation as in the scalar formulas (a doubling is exact), so the steps must agree
+    bit for bit, admissible or not, on random grids, curves and starting sdd."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        N = int(rng.integers(4, 60))
+        s = np.r_[0.0, np.sort(rng.uniform(0, 1, N - 1)), 1.0]
+        sd = np.r_[0.0, rng.uniform(0.05, 2.0, N - 1), 0.0]
+        a = float(rng.uniform(-3.0, 3.0))
+        stop = int(rng.integers(1, N))
+        ref, got = scalar_steps(s, sd, a, stop), _march(Steps.of(s, sd), a, 0, stop)
+        assert (ref is None) == (got is None)
+        if ref is not None:
+            assert all(list(r) == list(g) for r, g in zip(ref[:3], got[:3], strict=True))
+            assert ref[3] == got[3]
+        if got is not None and stop < N - 1:  # resumed from a node: the same steps again
+            rest = _march(Steps.of(s, sd), got[3], stop, N - 1)
+            whole = _march(Steps.of(s, sd), a, 0, N - 1)
+            assert (rest is None) == (whole is None)
+            if whole is not None:
+                assert got[0] + rest[0] == whole[0] and rest[3] == whole[3]
+
+
+def test_constraints_equal_the_rows_written_out(pd_line):
+    """g(x) against the torques (2.37) and torque rates (2.31) evaluated node by node and
+    joint by joint from the exact coefficients at each step's two ends (an independent
+    re-implementation of SplineProblem.values and the A-11..A-14 ratios). 1e-12: the two
+    sum the same terms in a different order, rounding at ~1e-16 of the torque's size."""
+    lim = load_limits("scorbot", "medium")
+    scale = [41.86, 2.173, 3.362, 2.582, -55.65]
+    pr = SplineProblem(
+        pd_line, lim, PhaseSpline([0.25, 0.49, 0.75], "jerk"), scale, 100, cancel_mode=True
+    )
+    co = pd_line.evaluate(pr.s)
+    checked = 0
+    for x in 0.5 + 0.15 * np.random.default_rng(3).standard_normal((25, 5)):
+        m, g = pr.motion(x), pr.constraints(x)
+        if m is None:
+            assert np.all(g == -math.inf)
+            continue
+        worst_t = worst_j = 0.0
+        for k in range(m.t.size):
+            sdd_end = m.sdd[k] + m.sddd[k] * m.t[k]
+            for node, sd, sdd in ((k, m.sd[k], m.sdd[k]), (k + 1, m.sd[k + 1], sdd_end)):
+                for j in range(pd_line.n):
+                    torque = co.A[node, j] * sdd + co.B[node, j] * sd**2 + co.Cg[node, j]
+                    rate = (
+                        co.a[node, j] * m.sddd[k]
+                        + co.b[node, j] * sd * sdd
+                        + co.c[node, j] * sd**3
+                        + co.d[node, j] * sd
+                    )
+                    mid_t, span_t = (
+                        lim.torque_max[j] + lim.torque_min[j],
+                        lim.torque_max[j] - lim.torque_min[j],
+                    )
+                    mid_j, span_j = (
+                        lim.jerk_max[j] + lim.jerk_min[j],
+                        lim.jerk_max[j] - lim.jerk_min[j],
+                    )
+                    worst_t = max(worst_t, abs(2 * torque - mid_t) / span_t)
+                    worst_j = max(worst_j, abs(2 * rate - mid_j) / span_j)
+        assert 1 - g[0] == pytest.approx(worst_t, rel=1e-12)
+        assert 1 - g[1] == pytest.approx(worst_j, rel=1e-12)
+        checked += 1
+    assert checked >= 15  # most of the random splines are admissible motions
