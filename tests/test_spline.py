@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from spctom_casadi import load_limits
+from spctom_casadi import Limits, load_limits
 from spctom_casadi.solvers.ftm.phase_spline import (
     Motion,
     PhaseSpline,
@@ -240,7 +240,14 @@ def test_constraints_equal_the_rows_written_out(pd_line):
     joint by joint from the exact coefficients at each step's two ends (an independent
     re-implementation of SplineProblem.values and the A-11..A-14 ratios). 1e-12: the two
     sum the same terms in a different order, rounding at ~1e-16 of the torque's size."""
-    lim = load_limits("scorbot", "medium")
+    # the thesis's medium set made asymmetric and different per joint, so that a limit paired
+    # with the wrong joint or side would show
+    lim = Limits(
+        np.array([-9.0, -12.0, -10.0]),
+        np.array([11.0, 8.0, 10.5]),
+        np.array([-90.0, -120.0, -100.0]),
+        np.array([110.0, 80.0, 105.0]),
+    )
     scale = [41.86, 2.173, 3.362, 2.582, -55.65]
     pr = SplineProblem(
         pd_line, lim, PhaseSpline([0.25, 0.49, 0.75], "jerk"), scale, 100, cancel_mode=True
