@@ -17,22 +17,37 @@ LINE_KNOTS = [0.25, 0.49, 0.75]  # the thesis's knots on the line (section 4.3)
 THESIS_LINE_MEDIUM = 0.735  # Table 4.11, 100 N m/s
 
 
+SHORT = {"knots": LINE_KNOTS, "intervals": 100, "restarts": 1, "tol": 1e-3}
+
+
 @pytest.fixture(scope="module")
 def line_medium(pd_line):
     """A short multi-start on the thesis's SCORBOT grid (100 intervals): two starts and one
     restart, FTM tolerance 1e-3 (about 5 s)."""
     lines = []
-    traj = solve_ftm(
-        pd_line,
-        load_limits("scorbot", "medium"),
-        knots=LINE_KNOTS,
-        intervals=100,
-        starts=[0.5, 0.9],
-        restarts=1,
-        tol=1e-3,
-        progress=lines.append,
-    )
+    lim = load_limits("scorbot", "medium")
+    traj = solve_ftm(pd_line, lim, starts=[0.5, 0.9], progress=lines.append, **SHORT)
     return traj, lines
+
+
+def test_a_run_does_not_depend_on_the_runs_before_it(line_medium, pd_line):
+    """Each FTM run starts from no secant hint: the second start of the multi-start, run
+    alone with its seed, gives its time exactly (it is what lets the runs go side by side)."""
+    lim = load_limits("scorbot", "medium")
+    alone = solve_ftm(pd_line, lim, starts=[0.9], seed=1, **(SHORT | {"restarts": 0}))
+    assert alone.info.start_times == line_medium[0].info.start_times[1:]
+
+
+def test_runs_side_by_side_give_the_serial_plan(line_medium, pd_line):
+    """The starts, then the restarts, on two worker processes (finishing in any order): the
+    same plan as in one process, to the last bit, and every motion computed counted."""
+    traj = line_medium[0]
+    lim = load_limits("scorbot", "medium")
+    par = solve_ftm(pd_line, lim, starts=[0.5, 0.9], workers=2, **SHORT)
+    assert par.motion_time == traj.motion_time and par.info.x == traj.info.x
+    assert par.info.start_times == traj.info.start_times
+    assert par.info.restart_times == traj.info.restart_times
+    assert par.info.evaluations == traj.info.evaluations
 
 
 def test_time_within_ten_percent_of_the_thesis(line_medium):

@@ -146,9 +146,51 @@ def _record(x0: np.ndarray, r: FTMResult) -> dict:
 def _minimize(
     problem: SplineProblem, x0: np.ndarray, seed: int, safe: np.ndarray, options: dict
 ) -> FTMResult:
+    """One FTM run from x0, independent of the runs before it (:meth:`SplineProblem.forget`)."""
+    problem.forget()
     return minimize_ftm(
         problem.time, x0, inequality=problem.constraints, rng=seed, safe_point=safe, **options
     )
+
+
+def _counted_run(problem: SplineProblem, x0, seed: int, safe, options: dict):
+    """:func:`_minimize` and the motions it computed (a worker's copy counts its own)."""
+    before = problem.evaluations
+    r = _minimize(problem, x0, seed, safe, options)
+    return r, problem.evaluations - before
+
+
+def _runs(problem: SplineProblem, jobs: list[tuple], safe, options: dict, workers: int):
+    """(index, FTMResult) of the runs ``jobs`` = [(x0, seed), ...] as they finish: in this
+    process, or on ``workers`` local processes of the batch engine (the runs are independent,
+    so the results are the same; Ctrl-C stops the workers)."""
+    if workers <= 1 or len(jobs) == 1:
+        for k, (x0, seed) in enumerate(jobs):
+            yield k, _minimize(problem, x0, seed, safe, options)
+        return
+    from spctom_casadi.batch.engine import Engine, Task
+
+    tasks = [
+        Task(str(k), _counted_run, (problem, x0, seed, safe, options))
+        for k, (x0, seed) in enumerate(jobs)
+    ]
+    with Engine(min(workers, len(jobs))) as engine:
+        for task, value, error in engine.run(tasks):
+            if error is not None:
+                raise error
+            problem.evaluations += value[1]
+            yield int(task.key), value[0]
+
+
+def _stage(problem, jobs: list[tuple], safe, options: dict, workers: int, say, name: str):
+    """The runs ``jobs`` = [(x0, seed), ...] of one stage (the starts or the restarts), a
+    progress line for each as it finishes; their results and records, in the jobs' order."""
+    results: list = [None] * len(jobs)
+    for k, r in _runs(problem, jobs, safe, options, workers):
+        results[k] = r
+        t = _record(jobs[k][0], r)["time"]
+        say(f"ftm {name(k)}: T = {t:.4f} s ({r.evaluations} evaluations, {r.status})")
+    return results, [_record(x0, r) for (x0, _), r in zip(jobs, results, strict=True)]
 
 
 def multistart(
@@ -159,31 +201,29 @@ def multistart(
     restarts: int = 3,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    workers: int = 1,
     **options,
 ) -> tuple[FTMResult, list[dict], list[dict]]:
     """Section 4.1: the FTM from every start, then from ``restarts`` of the optima (the best
-    excluded); returns the best result and the records of the starts and of the restarts."""
+    excluded); returns the best result and the records of the starts and of the restarts.
+    ``workers`` > 1 runs the starts (then the restarts) side by side in local processes."""
     say = progress or (lambda _msg: None)
-    results, first = [], []
-    for k, x0 in enumerate(starts):
-        r = _minimize(problem, x0, seed + k, safe, options)
-        results.append(r)
-        first.append(_record(x0, r))
-        say(
-            f"ftm start {k + 1}/{len(starts)}: T = {first[-1]['time']:.4f} s "
-            f"({r.evaluations} evaluations, {r.status})"
-        )
-    order = sorted(range(len(results)), key=lambda i: first[i]["time"])
-    again = []
-    for k, i in enumerate(order[1 : restarts + 1]):
-        r = _minimize(problem, results[i].x, seed + len(starts) + k, safe, options)
-        results.append(r)
-        again.append(_record(results[i].x, r))
-        say(
-            f"ftm restart {k + 1}/{min(restarts, len(order) - 1)} from the optimum of start "
-            f"{i + 1}: T = {again[-1]['time']:.4f} s ({r.evaluations} evaluations)"
-        )
-    feasible = [r for r in results if r.feasible]
+    jobs = [(x0, seed + k) for k, x0 in enumerate(starts)]
+    results, first = _stage(
+        problem, jobs, safe, options, workers, say, lambda k: f"start {k + 1}/{len(jobs)}"
+    )
+    picked = sorted(range(len(results)), key=lambda i: first[i]["time"])[1 : restarts + 1]
+    jobs = [(results[i].x, seed + len(starts) + k) for k, i in enumerate(picked)]
+    more, again = _stage(
+        problem,
+        jobs,
+        safe,
+        options,
+        workers,
+        say,
+        lambda k: f"restart {k + 1}/{len(jobs)} from the optimum of start {picked[k] + 1}",
+    )
+    feasible = [r for r in results + more if r.feasible]
     if not feasible:
         raise PlanningError(
             Status.INFEASIBLE,
@@ -226,6 +266,7 @@ def _backoff_plan(problem: SplineProblem, best: FTMResult, seed: int, options: d
                     Status.INFEASIBLE,
                     f"{METHOD}: no feasible spline after backing off the limits by {margin:.2e}",
                 )
+        problem.forget()  # the motion of x from no hint, wherever the run was made
         traj = problem.trajectory(state["best"].x, METHOD)
         traj.sdd_jumps = "ends"  # the end models jump in sdd at rest and at node N-1
         return traj
@@ -252,6 +293,7 @@ def solve_ftm(
     tol: float = 1e-4,
     max_evaluations: int = 20000,
     blend: float | None = None,
+    workers: int = 1,
 ) -> Trajectory:
     """SPCTOM by the thesis's spline + FTM method (module docstring); a certified Trajectory.
 
@@ -266,6 +308,9 @@ def solve_ftm(
     ``max_evaluations``: FTM settings per run (first simplex side, stopping tolerance,
     evaluation budget). ``blend``: the width in s of the 'jerk' model's end blends (default:
     half the way to the nearest knot). ``progress``: called with a line of text per start.
+    ``workers``: local processes for the starts and the restarts, which are independent runs
+    (each from no secant hint, its own seed), so any number gives the same plan; 1 (the
+    default) runs them here, as inside a batch or a study whose tasks use the cores already.
     ``tolerance``, ``max_backoffs``: the dense check's (module docstring, step 4);
     ``max_time``: a bound on the motion time (PlanningError INFEASIBLE above it).
 
@@ -291,6 +336,7 @@ def solve_ftm(
         restarts=restarts,
         seed=seed,
         progress=say,
+        workers=workers,
         **options,
     )
     plan, backoffs, state = _backoff_plan(problem, best, seed, options)

@@ -425,7 +425,17 @@ class SplineProblem:
             (np.tile(limits.jerk_min, rows), np.tile(limits.jerk_max, rows)),
         ]
         self.evaluations = 0
+        self.forget()
+
+    def forget(self) -> None:
+        """Drop the cached motion and the secant's hint: what follows does not depend on the
+        points evaluated before (an FTM run then gives the same result wherever it runs)."""
         self._key, self._motion, self._hint = None, None, None
+
+    def __getstate__(self) -> dict:
+        """For a worker process: everything but the PathDynamics (its CasADi Functions), which
+        only :meth:`trajectory` needs; the motion time and the constraints are all numpy."""
+        return self.__dict__ | {"dynamics": None}
 
     def sd(self, x) -> np.ndarray:
         return self._basis @ np.asarray(x, dtype=float)
