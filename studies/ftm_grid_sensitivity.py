@@ -7,8 +7,11 @@ and 4.11.
    The 'linear' time diverges like ln(N) (1 / k_0 + 1 / |k_f|) (docs/method.md#motion-time); the
    'jerk' time converges to integral ds / sd, computed here by Gauss-Legendre quadrature after
    the substitution s = u^3 / (u^3 + (1 - u)^3), which makes the integrand finite at both ends.
-2. The optimum as the grid is refined: the FTM re-run on each grid from the optimum of the
-   thesis's grid (250 intervals; knots and normalizers kept), both end models.
+2. The optimum as the grid is refined: the FTM re-run on each grid of 100 .. 3000 intervals
+   from the optimum of the thesis's grid (250 intervals; knots and normalizers kept), both
+   end models. (Not 10000: one evaluation there costs 40x one on the thesis's grid, and that
+   one run took longer than the rest of the study on two cores; the fixed spline of 1.
+   covers 10000.)
 3. The thesis's cases on the thesis's grids (250 intervals for the elbow, 100 for the SCORBOT):
    the full multi-start (four starts, three restarts) per limit set and end model, per-start
    times as in Tables 4.4-4.6, best times next to the thesis's (Tables 4.7, 4.11) and Ipopt's.
@@ -38,7 +41,8 @@ from spctom_casadi.solvers.ftm.phase_spline import PhaseSpline, SplineProblem
 from spctom_casadi.trajectory import Trajectory
 
 TITLE = "The thesis's method (spline + FTM): grid sensitivity and Tables 4.4-4.7, 4.11"
-GRIDS, QUICK_GRIDS = (100, 300, 1000, 3000, 10000), (100, 300)
+GRIDS, QUICK_GRIDS = (100, 300, 1000, 3000, 10000), (100, 300)  # the fixed spline's
+REFINED_GRIDS = (100, 300, 1000, 3000)  # the refined optimum's (module docstring, 2.)
 END_MODELS = ("linear", "jerk")
 TABLE_4_3 = (0.036, 0.216, 0.492, 0.752, 0.956)  # parabolic PCTOM switching points
 X_FIXED = np.array([0.4, 0.55, 0.7, 0.55, 0.75, 0.5, 0.35])  # near the 250-grid optimum
@@ -205,7 +209,7 @@ def parts() -> list[Part]:
     refined_parts = [
         Part(f"ftm_refined:{m}:{n}", _refined_part, (m, n), (firsts[m],), f"ftm refined {m} N={n}")
         for m in END_MODELS
-        for n in sorted(GRIDS, reverse=True)  # the longest first: the workers finish together
+        for n in sorted(REFINED_GRIDS, reverse=True)  # the longest first: the workers end together
     ]
     return out + list(ipopt.values()) + refined_parts
 
@@ -275,7 +279,11 @@ def run(ctx: StudyContext) -> str:
     md2 = ctx.table(
         "ftm_refined_optimum",
         ["end model", "grid N", "T_opt [s]", "x_0 (slope)", "x_f (slope)", "motions", "seconds"],
-        refined_rows(ctx, grids, [r["model"] for r in runs if _is_first(r)]),
+        refined_rows(
+            ctx,
+            QUICK_GRIDS if ctx.quick else REFINED_GRIDS,
+            [r["model"] for r in runs if _is_first(r)],
+        ),
     )
     return _text(fixed, exact) + md1 + "\n" + md2 + "\n" + md3
 
