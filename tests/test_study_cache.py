@@ -108,3 +108,16 @@ def test_the_key_covers_the_package_version(ctx, cached, monkeypatch):
     monkeypatch.setattr(common, "__version__", "99.0")
     ctx.solve(*ARGS, **OPTIONS)
     assert len(_entries(ctx)) == 2
+
+
+def test_a_failure_is_cached_too(ctx, capsys):
+    """A solve that fails (here: a PCTOM asked to be faster than it can be) is not solved a
+    second time: the study reading a failed part gets the same error from the cache."""
+    first = ctx.solve(*ARGS, **OPTIONS, max_time=0.01)
+    assert isinstance(first, common.PlanningError)
+    assert "solving" in capsys.readouterr().err
+    again = ctx.solve(*ARGS, **OPTIONS, max_time=0.01)
+    assert "solving" not in capsys.readouterr().err
+    assert isinstance(again, common.PlanningError)
+    assert (again.status, again.message) == (first.status, first.message)
+    assert not _entries(ctx)  # no plan was stored for it
