@@ -295,3 +295,20 @@ def test_phi_a17_default_kappa_and_phi0():
             **kwargs,
         )
         assert phis[0] == pytest.approx(expected, rel=1e-12), kwargs
+
+
+def test_line_search_resolution():
+    """With a resolution the bisection stops once its bracket is shorter: on a segment of
+    length 2 whose accepted part ends at 0.6 (s = 0.3), resolution 0.2 needs 4 steps
+    (bracket 2/16 = 0.125 < 0.2 <= 2/8), not 6, and the point lies within 0.2 of the edge."""
+    from spctom_casadi.solvers.ftm.optimizer import _bisect, _Context
+
+    f = lambda x: float(x[0])  # noqa: E731
+    g = lambda x: [0.6 - x[0]]  # noqa: E731
+    anchor, trial = np.array([0.0]), np.array([2.0])
+    for resolution, steps in ((0.0, 6), (0.2, 4)):
+        ev = _Context(f, g, None, 100, None, np.random.default_rng(0))
+        ev.resolution = resolution
+        p = _bisect(ev, anchor, trial, lambda q: q.t <= 0.0)
+        assert ev.evaluations == steps
+        assert 0.6 - max(resolution, 2 * 2.0**-6) <= p.x[0] <= 0.6

@@ -103,6 +103,7 @@ class _Context:
         self.max_evaluations, self.evaluations = max_evaluations, 0
         self.safe = None if safe_point is None else np.asarray(safe_point, dtype=float)
         self.rng = rng
+        self.resolution = 0.0  # a bisection stops once its bracket is this short (_bisect)
 
     def __call__(self, x: np.ndarray) -> _Point:
         """Evaluate f and T (A-15); inf/nan or an arithmetic error make the point inadmissible."""
@@ -170,9 +171,14 @@ def _bisect(
 ) -> _Point | None:
     """Line search by bisection on ``anchor + s (trial - anchor)``: the accepted point with the
     largest s, or None (Figure A.1(a)-(c)). s >= 2^-steps > 0: a reflection, searched from the
-    centroid, stops before it, and the polyhedron keeps its dimension (section A.3)."""
+    centroid, stops before it, and the polyhedron keeps its dimension (section A.3). After the
+    first step it stops early once the bracket is shorter than ``ev.resolution`` (0 unless
+    :func:`minimize_ftm` is given one)."""
     lo, hi, found = 0.0, 1.0, None
-    for _ in range(steps):
+    span = _norm(trial - anchor)
+    for k in range(steps):
+        if k and (hi - lo) * span <= ev.resolution:
+            break
         mid = 0.5 * (lo + hi)
         p = ev(anchor + mid * (trial - anchor))
         if ok(p):
@@ -423,6 +429,7 @@ def minimize_ftm(
     rng: np.random.Generator | int | None = None,
     progress: Callable[[int, float, float], None] | None = None,
     safe_point: Sequence[float] | np.ndarray | None = None,
+    resolution: float = 0.0,
 ) -> FTMResult:
     """Minimize ``f(x)`` subject to ``inequality(x) >= 0`` and ``equality(x) = 0`` by the FTM.
 
@@ -447,12 +454,18 @@ def minimize_ftm(
     (seed or Generator; None means seed 0) draws the rotations and the orientation of the
     T-minimization simplices, the only random choices: a seed fixes the run.
     ``progress(iteration, best_f, phi)`` is called after every iteration (0-based).
+    ``resolution``: a line search stops bisecting once its bracket is shorter than this (after
+    its first step; 0, the default, always takes its 6 steps). Set to the tol with which the
+    polyhedron's size ends a pass, it locates the boundary no finer than the search resolves
+    x anyway; it costs accuracy where f is steep across the boundary at that scale (HS35 with
+    tol 1e-6: |f - f*| 1.8e-5 for one seed of 20, against <= 2.6e-6 without).
     """
     x0 = np.asarray(x0, dtype=float).ravel()
     m = 0 if equality is None else np.asarray(equality(x0), dtype=float).size
     kappa = (m + 1.0) / (max(x0.size - m, 0) + 1.0) if kappa is None else float(kappa)
     rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng or 0)
     ev = _Context(f, inequality, equality, max_evaluations, safe_point, rng)
+    ev.resolution = float(resolution)
     s = _State(float(phi0), [_Point(x0, math.inf, math.inf)])
     run = partial(_search, kappa=kappa, tol=tol, max_iterations=max_iterations, progress=progress)
     try:
