@@ -312,3 +312,19 @@ def test_line_search_resolution():
         p = _bisect(ev, anchor, trial, lambda q: q.t <= 0.0)
         assert ev.evaluations == steps
         assert 0.6 - max(resolution, 2 * 2.0**-6) <= p.x[0] <= 0.6
+
+
+def test_walk_to_safe_starts_no_shorter_than_the_resolution():
+    """A vertex 0.05 outside the boundary x <= 0.6, the safe point at 0, a tiny polyhedron
+    (scale 1e-4): steps of 1e-4 / 16 doubling need 14 evaluations to reach past 0.05; with
+    resolution 0.01 the steps 0.01, 0.02, 0.04, 0.08 need 4, and land within 0.08 of it."""
+    from spctom_casadi.solvers.ftm.optimizer import _Context, _walk_to_safe
+
+    f = lambda x: -float(x[0])  # noqa: E731
+    g = lambda x: [0.6 - x[0]]  # noqa: E731
+    for resolution, evaluations in ((0.0, 14), (0.01, 4)):
+        ev = _Context(f, g, None, 100, [0.0], np.random.default_rng(0))
+        ev.resolution = resolution
+        q = _walk_to_safe(ev, ev(np.array([0.65])), 0.0, 1e-4)
+        assert ev.evaluations - 1 == evaluations
+        assert 0.6 - 0.08 <= q.x[0] <= 0.6

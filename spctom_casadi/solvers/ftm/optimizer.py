@@ -273,12 +273,14 @@ def _walk_to_safe(ev: _Context, p: _Point, phi: float, scale: float) -> _Point |
     ``scale / 2^_WALK_FIRST`` long, each next one reaches twice as far, the last one reaches
     the safe point. A vertex just outside the band lands near its edge (a fixed step of the
     polyhedron's size would throw it deep inside, losing f it had, which on the unit disc
-    stalled the search 3e-4 short of the optimum)."""
+    stalled the search 3e-4 short of the optimum). The first step is at least
+    ``ev.resolution`` long: a late, tiny polyhedron does not creep out in steps the search
+    cannot resolve."""
     d = ev.safe - p.x
     dist = _norm(d)
     if dist == 0.0:
         return None
-    first = scale * 2.0**-_WALK_FIRST / dist
+    first = max(scale * 2.0**-_WALK_FIRST, ev.resolution) / dist
     fracs = [first * 2.0**j for j in range(int(math.log2(1.0 / first)) + 1)] if first < 1 else []
     fracs.append(1.0)
     for frac in fracs:
@@ -455,10 +457,11 @@ def minimize_ftm(
     T-minimization simplices, the only random choices: a seed fixes the run.
     ``progress(iteration, best_f, phi)`` is called after every iteration (0-based).
     ``resolution``: a line search stops bisecting once its bracket is shorter than this (after
-    its first step; 0, the default, always takes its 6 steps). Set to the tol with which the
-    polyhedron's size ends a pass, it locates the boundary no finer than the search resolves
-    x anyway; it costs accuracy where f is steep across the boundary at that scale (HS35 with
-    tol 1e-6: |f - f*| 1.8e-5 for one seed of 20, against <= 2.6e-6 without).
+    its first step), and the safe-point walk starts with a step at least this long; 0, the
+    default, is the search above as it is. Set to the tol with which the polyhedron's size ends
+    a pass, neither locates the boundary finer than the search resolves x anyway; it costs
+    accuracy where f is steep across the boundary at that scale (HS35 with tol 1e-6: |f - f*|
+    1.8e-5 for one seed of 20, against <= 2.6e-6 without).
     """
     x0 = np.asarray(x0, dtype=float).ravel()
     m = 0 if equality is None else np.asarray(equality(x0), dtype=float).size
