@@ -51,26 +51,28 @@ def _run_part(fn, args: tuple, out: str) -> float:
     return time.perf_counter() - t0
 
 
-def _tasks(names, out: str) -> tuple[list[Task], dict[str, str]]:
+def _tasks(names, out: str) -> tuple[list[Task], dict[str, str], dict[str, str]]:
     """Every study's parts (one task per distinct solve), then the studies, each after its
-    parts; and a label per task key for the progress lines."""
+    parts; a label per task key for the progress lines, and the study each part is charged
+    to (the first that lists it)."""
     order = [n for n in LONGEST_FIRST if n in names] + [n for n in names if n not in LONGEST_FIRST]
     parts: dict[str, Task] = {}
-    studies, labels = [], {n: f"study {n}" for n in names}
+    studies, labels, owners = [], {n: f"study {n}" for n in names}, {}
     for name in order:
         own = _parts(name)
         for p in own:
             parts.setdefault(p.key, Task(p.key, _run_part, (p.fn, p.args, out), p.after))
             labels.setdefault(p.key, f"{name}: {p.label or p.key}")
+            owners.setdefault(p.key, name)
         after = AFTER.get(name, ()) + tuple(p.key for p in own)
         studies.append(Task(name, _run_one, (name, out), after))
-    return [*parts.values(), *studies], labels
+    return [*parts.values(), *studies], labels, owners
 
 
-def _run_on_engine(names, out: str, workers: int | None, scheduler, progress=print):
-    """(name, result) of every study as it finishes, a progress line per finished part; a
-    task's error is raised."""
-    tasks, labels = _tasks(names, out)
+def _run_on_engine(names, out: str, workers: int | None, scheduler, progress, part_seconds):
+    """(name, result) of every study as it finishes, a progress line per finished part (its
+    seconds added to ``part_seconds`` of its study); a task's error is raised."""
+    tasks, labels, owners = _tasks(names, out)
     with Engine(min(workers or 2, len(tasks)), scheduler) as engine:
         for done, (task, result, error) in enumerate(engine.run(tasks), start=1):
             if error is not None:
@@ -78,6 +80,7 @@ def _run_on_engine(names, out: str, workers: int | None, scheduler, progress=pri
             if task.key in names:
                 yield task.key, result
             else:
+                part_seconds[owners[task.key]] += result
                 progress(f"[{done}/{len(tasks)}] {labels[task.key]}: {result:.0f} s")
 
 
@@ -92,14 +95,16 @@ def run_studies(
         raise ValueError(f"unknown study {unknown[0]!r}; choose one of {STUDIES} or 'all'")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    results = dict(_run_on_engine(names, str(out), workers, scheduler, progress))
+    parts = dict.fromkeys(names, 0.0)
+    results = dict(_run_on_engine(names, str(out), workers, scheduler, progress, parts))
     results = [results[n] for n in names]
     total = time.perf_counter() - t0
     sections = "".join(text for _, text, _ in results)
-    timing = "".join(f"| {n} | {s:.0f} |\n" for n, _, s in results)
+    timing = "".join(f"| {n} | {parts[n]:.0f} | {s:.0f} |\n" for n, _, s in results)
     report = (
-        f"# spctom_casadi studies\n\n{sections}\n## Run time\n\n| study | seconds |\n"
-        f"|---|---|\n{timing}| all (wall) | {total:.0f} |\n"
+        f"# spctom_casadi studies\n\n{sections}\n## Run time\n\n"
+        "| study | its solves [s] (summed over the workers) | the study itself [s] |\n"
+        f"|---|---|---|\n{timing}| all (wall) | | {total:.0f} |\n"
     )
     target = out / ("report.md" if name == "all" else f"{name}.md")
     target.write_text(report)

@@ -476,6 +476,9 @@ def test_study_runner_runs_every_study_once_on_the_engine(tmp_path, monkeypatch)
     assert sum(f"/{total}] " in line for line in lines) == 3, lines
     report = (tmp_path / "report.md").read_text()
     assert all(report.count(f"body of {n}\n") == 1 for n in runner.STUDIES)
+    # the run-time table charges each part to the first study listing it (0.3 s each)
+    row = next(line for line in report.splitlines() if line.startswith("| ftm_grid_sensitivity"))
+    assert row.split("|")[2].strip() == "1"  # p1 + p2 + shared = 0.9 s
 
 
 def test_parquet_summary_holds_the_csv_rows(first_run):
