@@ -257,12 +257,14 @@ class _Mode:
         i = np.arange(max(2, N // 8), max(4, N // 4))
         self.window = slice(int(i[0]) - 1, int(i[-1]) + 2)
         self.curve = curve[self.window]
-        self.weight = (-1.0) ** i * np.cbrt(sd[i])
+        # the filter's 1/4 goes into the weights and the mean is sum / count: dividing by a
+        # power of 2 is exact, so J is bitwise the mean of (second difference / 4) x weight
+        self.weight = (-1.0) ** i * np.cbrt(sd[i]) / 4
+        self.count = float(i.size)
 
     def __call__(self, sdd: list) -> float:
         e = np.asarray(sdd[self.window]) - self.curve
-        alt = (e[:-2] - 2 * e[1:-1] + e[2:]) / 4
-        return float(np.mean(alt * self.weight))
+        return float(np.add.reduce((e[:-2] - 2 * e[1:-1] + e[2:]) * self.weight)) / self.count
 
 
 def _next_start(p0, p1, lo, hi, slope: float | None) -> float:
