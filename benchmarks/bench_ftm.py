@@ -34,7 +34,7 @@ GRIDS = (100, 250, 1000, 3000)
 # Before this round (jerk end model, grid 250): T, motions, wall seconds of the multi-start;
 # microseconds per evaluation at GRIDS, per end model
 BEFORE_SOLVE = {"jerk": (2.79947, 40958, 26.0), "linear": (3.59050, 41848, 18.9)}
-BEFORE_EVAL_US = {"linear": (162, 326, 1559, 3400), "jerk": (272, 492, 1582, 4808)}
+BEFORE_EVAL_US = {"linear": (168, 322, 1110, 3347), "jerk": (292, 508, 1639, 4546)}
 
 
 def full_solve(dyn, limits, end_model: str, grid: int, workers: int = 1) -> dict:
