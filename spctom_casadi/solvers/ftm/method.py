@@ -329,7 +329,7 @@ def solve_ftm(
     problem = SplineProblem(dynamics, limits, spline, scale, grid, cancel_mode=end_model == "jerk")
     # line searches and walks no finer than tol, the polyhedron size that ends an FTM pass:
     # 23-40 % fewer motions on the thesis cases, the best times within -4e-4 .. +1e-4 of the
-    # full search's (the starts of one case spread by 1e-3; docs/speed.md#the-thesis-method)
+    # full search's (the starts of one case spread by 1e-3; docs/speed.md, "The thesis method")
     options = {"step": step, "tol": tol, "max_evaluations": max_evaluations, "resolution": tol}
     safe = safe_point(problem, scale.size)
     best, first, again = multistart(
