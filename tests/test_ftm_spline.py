@@ -26,7 +26,7 @@ def line_medium(pd_line):
     restart, FTM tolerance 1e-3 (about 5 s)."""
     lines = []
     lim = load_limits("scorbot", "medium")
-    traj = solve_ftm(pd_line, lim, starts=[0.5, 0.9], progress=lines.append, **SHORT)
+    traj = solve_ftm(pd_line, lim, starts=[0.5, 0.9], progress=lines.append, workers=1, **SHORT)
     return traj, lines
 
 
@@ -48,6 +48,24 @@ def test_runs_side_by_side_give_the_serial_plan(line_medium, pd_line):
     assert par.info.start_times == traj.info.start_times
     assert par.info.restart_times == traj.info.restart_times
     assert par.info.evaluations == traj.info.evaluations
+
+
+def _default_workers_here() -> int:
+    from spctom_casadi.solvers.ftm.method import default_ftm_workers
+
+    return default_ftm_workers()
+
+
+def test_default_workers_are_the_cores_but_one_inside_a_worker():
+    """By default the runs use every core, except in a worker process (a batch or study
+    task): there the siblings use the cores, and a nested pool would oversubscribe them."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from spctom_casadi.batch.engine import default_workers
+
+    assert _default_workers_here() == default_workers()
+    with ProcessPoolExecutor(1) as pool:
+        assert pool.submit(_default_workers_here).result() == 1
 
 
 def test_time_within_ten_percent_of_the_thesis(line_medium):
@@ -138,10 +156,11 @@ def test_between_node_excess_is_backed_off(pd_line, monkeypatch):
         load_limits("scorbot", "medium"),
         knots=LINE_KNOTS,
         intervals=100,
-        starts=[0.5],
+        starts=[0.5, 0.9],
         restarts=0,
         tol=1e-3,
         progress=lines.append,
+        workers=2,  # a subclass defined here cannot go to a worker: the runs stay here
     )
     assert traj.info.backoffs == 1 and any("backed off" in s for s in lines)
     # f(x) depends on where the mode's secant starts, within its tolerance: ~1e-7 s

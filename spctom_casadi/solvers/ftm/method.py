@@ -23,6 +23,8 @@ Chapter 3 and Appendix A, run as in section 4.1:
 
 from __future__ import annotations
 
+import multiprocessing
+import pickle
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -160,11 +162,21 @@ def _counted_run(problem: SplineProblem, x0, seed: int, safe, options: dict):
     return r, problem.evaluations - before
 
 
+def _picklable(problem: SplineProblem) -> bool:
+    """Whether the problem can be sent to a worker (a subclass defined in a function cannot:
+    its runs stay in this process)."""
+    try:
+        pickle.dumps(problem)
+    except (pickle.PicklingError, AttributeError, TypeError):
+        return False
+    return True
+
+
 def _runs(problem: SplineProblem, jobs: list[tuple], safe, options: dict, workers: int):
     """(index, FTMResult) of the runs ``jobs`` = [(x0, seed), ...] as they finish: in this
     process, or on ``workers`` local processes of the batch engine (the runs are independent,
     so the results are the same; Ctrl-C stops the workers)."""
-    if workers <= 1 or len(jobs) == 1:
+    if workers <= 1 or len(jobs) == 1 or not _picklable(problem):
         for k, (x0, seed) in enumerate(jobs):
             yield k, _minimize(problem, x0, seed, safe, options)
         return
@@ -180,6 +192,15 @@ def _runs(problem: SplineProblem, jobs: list[tuple], safe, options: dict, worker
                 raise error
             problem.evaluations += value[1]
             yield int(task.key), value[0]
+
+
+def default_ftm_workers() -> int:
+    """Every core this process may use for the runs, or 1 inside a worker process (a child
+    of another Python process: a batch, study or Dask worker), where nesting a pool would
+    put more processes than cores on the machine."""
+    from spctom_casadi.batch.engine import default_workers
+
+    return 1 if multiprocessing.parent_process() is not None else default_workers()
 
 
 def _stage(problem, jobs: list[tuple], safe, options: dict, workers: int, say, name: str):
@@ -293,7 +314,7 @@ def solve_ftm(
     tol: float = 1e-4,
     max_evaluations: int = 20000,
     blend: float | None = None,
-    workers: int = 1,
+    workers: int | None = None,
 ) -> Trajectory:
     """SPCTOM by the thesis's spline + FTM method (module docstring); a certified Trajectory.
 
@@ -309,8 +330,9 @@ def solve_ftm(
     evaluation budget). ``blend``: the width in s of the 'jerk' model's end blends (default:
     half the way to the nearest knot). ``progress``: called with a line of text per start.
     ``workers``: local processes for the starts and the restarts, which are independent runs
-    (each from no secant hint, its own seed), so any number gives the same plan; 1 (the
-    default) runs them here, as inside a batch or a study whose tasks use the cores already.
+    (each from no secant hint, its own seed), so any number gives the same plan; None (the
+    default): every core this process may use, unless it is itself a worker process (a batch
+    or study task, whose siblings use the cores already: then 1, the runs in this process).
     ``tolerance``, ``max_backoffs``: the dense check's (module docstring, step 4);
     ``max_time``: a bound on the motion time (PlanningError INFEASIBLE above it).
 
@@ -339,7 +361,7 @@ def solve_ftm(
         restarts=restarts,
         seed=seed,
         progress=say,
-        workers=workers,
+        workers=default_ftm_workers() if workers is None else workers,
         **options,
     )
     plan, backoffs, state = _backoff_plan(problem, best, seed, options)
