@@ -7,8 +7,11 @@ and 4.11.
    The 'linear' time diverges like ln(N) (1 / k_0 + 1 / |k_f|) (docs/method.md#motion-time); the
    'jerk' time converges to integral ds / sd, computed here by Gauss-Legendre quadrature after
    the substitution s = u^3 / (u^3 + (1 - u)^3), which makes the integrand finite at both ends.
-2. The optimum as the grid is refined: the FTM re-run on each grid from the optimum of the
-   thesis's grid (250 intervals; knots and normalizers kept), both end models.
+2. The optimum as the grid is refined: the FTM re-run on each grid of 100 .. 3000 intervals
+   from the optimum of the thesis's grid (250 intervals; knots and normalizers kept), both
+   end models. (Not 10000: one evaluation there costs 40x one on the thesis's grid, and that
+   one run took longer than the rest of the study on two cores; the fixed spline of 1.
+   covers 10000.)
 3. The thesis's cases on the thesis's grids (250 intervals for the elbow, 100 for the SCORBOT):
    the full multi-start (four starts, three restarts) per limit set and end model, per-start
    times as in Tables 4.4-4.6, best times next to the thesis's (Tables 4.7, 4.11) and Ipopt's.
@@ -19,25 +22,27 @@ and 4.11.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 from spctom_casadi.studies.common import (
     ROBOT_OF,
     THESIS_SPCTOM,
+    Part,
     StudyContext,
     problem,
     problem_limits,
+    solve_part,
 )
 
 from spctom_casadi.errors import PlanningError
-from spctom_casadi.solvers.ftm.method import normalizers, reference_pctom, solve_ftm
+from spctom_casadi.solvers.ftm.method import normalizers, reference_pctom
 from spctom_casadi.solvers.ftm.phase_spline import PhaseSpline, SplineProblem
 from spctom_casadi.trajectory import Trajectory
 
 TITLE = "The thesis's method (spline + FTM): grid sensitivity and Tables 4.4-4.7, 4.11"
-GRIDS, QUICK_GRIDS = (100, 300, 1000, 3000, 10000), (100, 300)
+GRIDS, QUICK_GRIDS = (100, 300, 1000, 3000, 10000), (100, 300)  # the fixed spline's
+REFINED_GRIDS = (100, 300, 1000, 3000)  # the refined optimum's (module docstring, 2.)
 END_MODELS = ("linear", "jerk")
 TABLE_4_3 = (0.036, 0.216, 0.492, 0.752, 0.956)  # parabolic PCTOM switching points
 X_FIXED = np.array([0.4, 0.55, 0.7, 0.55, 0.75, 0.5, 0.35])  # near the 250-grid optimum
@@ -93,40 +98,46 @@ def fixed_rows(grids) -> list[list]:
     return rows
 
 
-def refined_rows(ctx: StudyContext, grids, best: dict) -> list[list]:
-    """The FTM from the 250-grid optimum on each grid (knots and normalizers of the 250 grid)."""
+REFINED_KW = {"knots": list(TABLE_4_3), "reference_intervals": 250, "restarts": 0}
+
+
+def refined(ctx: StudyContext, model: str, n: int) -> Trajectory | PlanningError | None:
+    """The FTM on ``n`` intervals from the 250-grid optimum of the table run (parabolic,
+    medium, ``model``; its knots and normalizers kept); None if that run has no optimum."""
+    best = ctx.solve("ftm", "parabolic", "medium", **_table_kw(*_TABLE_PARABOLIC[model]))
+    if not isinstance(best, Trajectory):
+        return None
+    x0 = [float(v) for v in best.info.x]
+    kw = REFINED_KW | {"intervals": n, "starts": [x0], "end_model": model}
+    return ctx.solve("ftm", "parabolic", "medium", **kw)
+
+
+def _refined_part(ctx: StudyContext, model: str, n: int) -> None:
+    refined(ctx, model, n)
+
+
+def refined_rows(ctx: StudyContext, grids, models) -> list[list]:
+    """The FTM from the 250-grid optimum on each grid (knots and normalizers of the 250 grid),
+    for the end ``models`` whose table runs include that optimum."""
     rows = []
-    dyn, lim = problem("parabolic"), problem_limits("parabolic", "medium")
-    for model in END_MODELS:
-        x0 = best.get(model)
-        if x0 is None:
-            continue
+    for model in models:
         for n in grids:
-            ctx.progress(f"ftm grid study: {model}, {n} intervals")
-            t0 = time.perf_counter()
-            try:
-                tr = solve_ftm(
-                    dyn,
-                    lim,
-                    knots=list(TABLE_4_3),
-                    intervals=n,
-                    reference_intervals=250,
-                    starts=[x0],
-                    restarts=0,
-                    end_model=model,
-                )
-            except PlanningError as err:
-                rows.append([model, n, f"{err.status.value}", None, None, None, None])
+            tr = refined(ctx, model, n)
+            if tr is None:
                 continue
+            if isinstance(tr, PlanningError):
+                rows.append([model, n, f"{tr.status.value}", None, None, None, None])
+                continue
+            info = tr.info
             rows.append(
                 [
                     model,
                     n,
                     tr.motion_time,
-                    tr.info.x[0],
-                    tr.info.x[-1],
-                    tr.info.evaluations,
-                    time.perf_counter() - t0,
+                    info.x[0],
+                    info.x[-1],
+                    info.evaluations,
+                    info.solve_seconds,
                 ]
             )
     return rows
@@ -150,26 +161,64 @@ def variants(quick: bool) -> list[tuple]:
     return out
 
 
+def _table_kw(path: str, knots, label: str, extra: dict) -> dict:
+    grid = THESIS_GRID[ROBOT_OF[path]]
+    return {"knots": list(knots), "intervals": grid, "end_model": label.split(",")[0]} | extra
+
+
+_TABLE_PARABOLIC = {m: ("parabolic", TABLE_4_3, m, {}) for m in END_MODELS}
+
+
+def _table_cases(quick: bool) -> list[tuple]:
+    """(path, knots count, limit set, end model label, solve_ftm keywords) of every table run."""
+    return [
+        (path, p, name, label, _table_kw(path, knots, label, extra))
+        for path, p, knots, label, extra in variants(quick)
+        for name in (SETS[:1] if quick else SETS)
+    ]
+
+
 def table_runs(ctx: StudyContext, quick: bool) -> list[dict]:
     """The full multi-start for every case, limit set and end model (cached by ctx.solve)."""
-    runs = []
-    for path, p, knots, label, extra in variants(quick):
-        grid = THESIS_GRID[ROBOT_OF[path]]
-        for name in SETS[:1] if quick else SETS:
-            kw = {"knots": list(knots), "intervals": grid, "end_model": label.split(",")[0]} | extra
-            runs.append(
-                {
-                    "path": path,
-                    "p": p,
-                    "set": name,
-                    "model": label,
-                    "grid": grid,
-                    "result": ctx.solve("ftm", path, name, **kw),
-                    "thesis": THESIS_SPCTOM[(path, p, name)],
-                    "ipopt": _ipopt(ctx, path, name),
-                }
-            )
-    return runs
+    return [
+        {
+            "path": path,
+            "p": p,
+            "set": name,
+            "model": label,
+            "grid": kw["intervals"],
+            "result": ctx.solve("ftm", path, name, **kw),
+            "thesis": THESIS_SPCTOM[(path, p, name)],
+            "ipopt": _ipopt(ctx, path, name),
+        }
+        for path, p, name, label, kw in _table_cases(quick)
+    ]
+
+
+def parts() -> list[Part]:
+    """The study's solves as parts (studies/runner.py runs them on every worker first): the
+    table runs with their Ipopt references, then the refined grids, each after its table run."""
+    out, ipopt = [], {}
+    for path, _, name, _, kw in _table_cases(False):
+        out.append(solve_part("ftm", path, name, **kw))
+        ipopt.setdefault((path, name), solve_part("ipopt", path, name))
+    firsts = {
+        m: solve_part("ftm", "parabolic", "medium", **_table_kw(*_TABLE_PARABOLIC[m])).key
+        for m in END_MODELS
+    }
+    refined_parts = [
+        Part(f"ftm_refined:{m}:{n}", _refined_part, (m, n), (firsts[m],), f"ftm refined {m} N={n}")
+        for m in END_MODELS
+        for n in sorted(REFINED_GRIDS, reverse=True)  # the longest first: the workers end together
+    ]
+    return out + list(ipopt.values()) + refined_parts
+
+
+def _is_first(run: dict) -> bool:
+    """The parabolic medium table run of an end model: where the refined grids start from."""
+    return (run["path"], run["set"], run["model"]) in [
+        ("parabolic", "medium", m) for m in END_MODELS
+    ]
 
 
 def table_rows(runs: list[dict]) -> list[list]:
@@ -227,15 +276,14 @@ def run(ctx: StudyContext) -> str:
         fixed,
     )
     exact = integral_time(fixed_problem("jerk", 100), X_FIXED)
-    best = {
-        r["model"]: np.array(r["result"].info.x)
-        for r in runs
-        if r["path"] == "parabolic" and r["set"] == "medium" and isinstance(r["result"], Trajectory)
-    }
     md2 = ctx.table(
         "ftm_refined_optimum",
         ["end model", "grid N", "T_opt [s]", "x_0 (slope)", "x_f (slope)", "motions", "seconds"],
-        refined_rows(ctx, grids, best),
+        refined_rows(
+            ctx,
+            QUICK_GRIDS if ctx.quick else REFINED_GRIDS,
+            [r["model"] for r in runs if _is_first(r)],
+        ),
     )
     return _text(fixed, exact) + md1 + "\n" + md2 + "\n" + md3
 
