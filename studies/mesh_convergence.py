@@ -88,9 +88,11 @@ def run(ctx: StudyContext) -> str:
         title="Ipopt SPCTOM: motion time against the grid",
     )
     text = (
-        "The motion time falls as the grid N is refined (a piecewise-constant pseudo-jerk "
-        "on a finer grid is a larger set of motions). Ratio of successive changes per "
-        f"path (2 means first order): {_orders(rows)}. Solve times include the dense "
+        "The motion time falls as the grid N is refined (the default pseudo-jerk, linear in "
+        "each interval and continuous, on a finer grid is a larger set of motions). Ratio of "
+        "successive changes per path (2 means first order in the step, 4 second order; the "
+        "default is second order, docs/method.md#direct-transcription): "
+        f"{_orders(rows)}. Solve times include the dense "
         "check. The NLP is built from mapped CasADi Functions (no Python loop over the "
         "intervals), so its build time grows far slower than its solve time."
     )
