@@ -217,21 +217,14 @@ def _row_matrices(co, limits: Limits, stack):
 
 
 def _interval_function(
-    K: ca.Function,
-    r2: int,
-    r3: int,
-    fractions: np.ndarray,
-    control: str = "linear",
-    state_rows: StateRows | None = None,
+    K: ca.Function, r2: int, r3: int, fractions: np.ndarray, control: str = "linear"
 ) -> ca.Function:
     """Defects and normalized row values of one interval (mapped over all N).
 
     ``control``: "constant", states (s, sd, sdd) and u the pseudo-jerk, whose rows are taken
     at every fraction including the end (the jerk jumps at the nodes); "linear", states
     (s, sd, sdd, sddd) and u the pseudo-snap, the jerk continuous, so its end row is the next
-    interval's start row (the last node's is :func:`_end_rows_function`). ``state_rows``:
-    the second-order rows that bound the state alone, also at its own fractions (appended
-    to the second-order rows)."""
+    interval's start row (the last node's is :func:`_end_rows_function`)."""
     nx = STATES[control]
     x0, x1 = ca.SX.sym("x0", nx), ca.SX.sym("x1", nx)
     u, h = ca.SX.sym("u"), ca.SX.sym("h")
@@ -247,8 +240,6 @@ def _interval_function(
             second.append((2 * v2 - mid2) / rng2)
         if interior or control != "linear":
             third.append((2 * v3 - mid3) / rng3)
-    if state_rows is not None:
-        second += state_rows.values(x0, u, h, mid2, rng2)
     defect = ca.vertcat(*_advance(x0, u, h)) - x1
     if control == "jump":
         defect = defect[:3]
@@ -257,57 +248,6 @@ def _interval_function(
         [x0, x1, u, h, mid2, rng2, mid3, rng3],
         [defect, ca.vertcat(*second), ca.vertcat(*third)],
     )
-
-
-@dataclass
-class StateRows:
-    """The second-order rows that bound the state (s, sd) alone, ``Q sd^2 + R`` (P = S = 0:
-    joint velocity, tool speed), and extra fractions of each interval to hold them at.
-
-    Why: on a URDF arm the plan rides a joint-velocity limit on ~90 % of the intervals, and
-    |q'(s) sd| peaks between the start and midpoint rows (quarter and three-quarter points:
-    UR5 by up to 0.6 %), so every plan needed a back-off re-solve (UR5 +23 iterations,
-    Panda two). These rows are cheap: no sdd, a spline of their own coefficients only."""
-
-    index: np.ndarray  # which second-order rows
-    K: ca.Function  # s -> (Q, R) of those rows, (rows, 2)
-    fractions: np.ndarray  # of the interval, none at 0 or 1
-
-    def values(self, x0, u, h, mid2, rng2) -> list:
-        """The normalized rows at each fraction, as :func:`_interval_function`'s."""
-        idx = self.index.tolist()
-        out = []
-        for f in self.fractions:
-            s, sd = _advance(x0, u, f * h)[:2]
-            QR = self.K(s)
-            out.append((2 * (QR[:, 0] * sd**2 + QR[:, 1]) - mid2[idx]) / rng2[idx])
-        return out
-
-
-def _second_order_table(data) -> np.ndarray:
-    """:func:`coefficient_data`'s second-order coefficients back in shape (knots, r2, 4)."""
-    grid, values, live, (r2, _) = data
-    full = np.zeros((grid.size, 4 * r2))
-    full[:, live[live < 4 * r2]] = values[:, live < 4 * r2]
-    return full.reshape(grid.size, r2, 4)
-
-
-def state_row_index(data) -> np.ndarray:
-    """The second-order rows of :func:`coefficient_data` with P = S = 0 on every knot."""
-    return np.flatnonzero(~np.any(_second_order_table(data)[:, :, [0, 3]] != 0.0, axis=(0, 2)))
-
-
-def state_rows(data, fractions: np.ndarray) -> StateRows | None:
-    """The :class:`StateRows` of :func:`coefficient_data`'s rows (None without any, or
-    without fractions): their (Q, R) through a spline of their own on the same knots."""
-    grid, index = data[0], state_row_index(data)
-    if index.size == 0 or len(fractions) == 0:
-        return None
-    QR = _second_order_table(data)[:, index][:, :, 1:3].reshape(grid.size, -1)  # (Q, R) per row
-    spline = ca.interpolant("KQR", "bspline", [grid], QR.ravel(), {"linear_solver": "qr"})
-    s = ca.SX.sym("s")
-    v = ca.reshape(spline(ca.fmin(ca.fmax(s, 0.0), 1.0)), 2, index.size).T
-    return StateRows(index, ca.Function("KQR", [s], [v]), np.asarray(fractions, float))
 
 
 def _end_rows_function(K: ca.Function, r3: int) -> ca.Function:
@@ -390,7 +330,6 @@ class Transcription:
         limits: Limits | None = None,
         compile="auto",
         control: str = "linear",
-        state_points: int = 0,
     ) -> None:
         """``control``: the pseudo-jerk's representation (module docstring): "linear" in each
         interval and continuous (states s, sd, sdd, sddd, a constant pseudo-snap per interval;
@@ -404,13 +343,7 @@ class Transcription:
         ``compile``: the NLP functions as cached compiled C (:mod:`.compiled`): ``"auto"``
         loads the cached library, else solves on the CasADi virtual machine and compiles in
         the background for the next run; ``True`` compiles now (seconds); ``False`` never.
-        ``info["nlp_code"]`` of every result says which ran.
-
-        ``state_points``: also hold the rows that bound the state alone (joint velocity,
-        tool speed: :class:`StateRows`) at this many equally spaced interior points of every
-        interval (those the other rows have already are not repeated; spline coefficients
-        only). Default 0: they are held where the other rows are (docs/speed.md, fourth
-        round: 5 removes the UR5's back-off, but not the Panda's)."""
+        ``info["nlp_code"]`` of every result says which ran."""
         if intervals < 4:
             raise ValueError(f"need at least 4 intervals, got {intervals}")
         if control not in CONTROLS:
@@ -425,14 +358,10 @@ class Transcription:
         self._local = (None, np.zeros(intervals))  # the last limits, their interval margins
         self.kinds = _kinds(self.template)
         self._fractions = fractions
-        self._state = (None, np.zeros(0), np.zeros(0, int))  # data, fractions, row index
         if coefficients == "spline":
             data = coefficient_data(dynamics, self.template)
             self._r, self._coefficients = data[3], functools.partial(spline_function, *data)
-            sub = np.linspace(0.0, 1.0, state_points + 2)[1:-1]
-            sub = sub[~np.isclose(sub[:, None], fractions[None, :]).any(axis=1)]
-            self._state = (data, sub, state_row_index(data) if sub.size else np.zeros(0, int))
-            key_code = _data_digest(data, np.r_[fractions, -1.0, sub], control)
+            key_code = _data_digest(data, fractions, control)
         else:
             K = coefficient_function(dynamics, self.template, coefficients)
             self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
@@ -446,9 +375,7 @@ class Transcription:
         N, (r2, r3) = self.N, self._r
         linear = self.control == "linear"
         jerk_rows = (N * (self.points - 1) + 1) * r3 if linear else N * r3 * self.points
-        _, sub, index = self._state
-        torque_rows = N * (r2 * (self.points - 1) + index.size * sub.size)
-        self._ng = ((3 + linear + 1) * N - 1, torque_rows, jerk_rows)
+        self._ng = ((3 + linear + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
         self._options = IPOPT_OPTIONS | options
         description = self._code_description(options, coefficients)
         self._source = NlpSource(lambda: self._graph[1], description, key_code, compile)
@@ -463,9 +390,8 @@ class Transcription:
 
     @functools.cached_property
     def _interval(self) -> ca.Function:
-        (r2, r3), (data, sub, _) = self._r, self._state
-        extra = state_rows(data, sub) if data is not None else None
-        return _interval_function(self._K, r2, r3, self._fractions, self.control, extra)
+        r2, r3 = self._r
+        return _interval_function(self._K, r2, r3, self._fractions, self.control)
 
     @property
     def symbols(self) -> NlpSymbols:
@@ -516,8 +442,7 @@ class Transcription:
         dyn = self.dynamics
         casadi_opts = {k: v for k, v in sorted(options.items()) if not k.startswith("ipopt.")}
         return (
-            f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}"
-            f"x{self._state[1].size}_{'-'.join(self.kinds)}"
+            f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}_{'-'.join(self.kinds)}"
             f"_{self.control}_{coefficients}_{casadi_opts}_{_source_hash()}"
         )
 
