@@ -3,6 +3,7 @@ with toppra (and pinocchio's ``rnea`` for the URDF arms) measured in the same ru
 
     pip install -e ".[bench]"          # toppra, pin, example-robot-data
     python benchmarks/bench_speed.py [--repeat 5] [--arm-repeat 3] [--no-mesh] [--ftm]
+        [--arms UR5,Panda] [--arm-forms linear,constant]
 
 The machine is noisy (2 cores shared): read the ratios to toppra of one run, and the medians
 over ``--repeat`` runs, not absolute times across runs. Compiled code
@@ -22,6 +23,7 @@ rad): to keep the issue's waypoints, the position-limit check is switched off ex
 from __future__ import annotations
 
 import argparse
+import functools
 import statistics
 import sys
 import sysconfig
@@ -324,15 +326,18 @@ def arm(name: str, root: FsPath, args) -> None:
             f"{t_dyn:.3f} s compiled (VM {t_vm:.3f} s)",
             f"{t_dyn / t_top:.0f}x toppra",
         )
-    solve_ipopt(dyn, smooth, compile=True)  # warm-up: the compiled NLP
-    t_sm, traj = median(lambda: solve_ipopt(dyn, smooth), args.arm_repeat)
-    info = traj.info
-    row(
-        f"{name} smooth",
-        f"{t_sm:.2f} s (build {info.build_seconds:.2f}), {info.ipopt_iterations} it., "
-        f"{info.backoffs} back-off, T = {traj.motion_time:.4f} s",
-        f"toppra+rnea {1e3 * t_top:.1f} ms: {t_sm / t_top:.0f}x",
-    )
+    for form in args.arm_forms.split(","):
+        solve_ipopt(dyn, smooth, compile=True, control=form)  # warm-up: the compiled NLP
+        plan = functools.partial(solve_ipopt, dyn, smooth, control=form)
+        t_sm, traj = median(plan, args.arm_repeat)
+        info = traj.info
+        row(
+            f"{name} smooth",
+            f"{form}: {t_sm:.2f} s (build {info.build_seconds:.2f}), {info.ipopt_iterations} "
+            f"it., {info.local_backoffs} local / {info.backoffs} uniform back-offs, "
+            f"T = {traj.motion_time:.5f} s",
+            f"toppra+rnea {1e3 * t_top:.1f} ms: {t_sm / t_top:.0f}x",
+        )
     pctom_row(f"{name} PCTOM", dyn, torque, t_top, T_top, args.repeat)
 
 
@@ -361,6 +366,11 @@ def main() -> None:
     ap.add_argument("--no-mesh", dest="mesh", action="store_false")
     ap.add_argument("--ftm", action="store_true", help="also one FTM multi-start (~40 s)")
     ap.add_argument("--arms", default="UR5,Panda")
+    ap.add_argument(
+        "--arm-forms",
+        default="linear,constant",
+        help="the pseudo-jerk forms of the arms' smooth rows (the default form first)",
+    )
     args = ap.parse_args()
     if compiled.disabled():
         print("SPCTOM_NO_COMPILE is set: every figure is the virtual machine's")
