@@ -35,7 +35,7 @@ margins m_k as NLP *parameters*: a solve with other limits reuses the built solv
 
 Between-node safety (decision): interior check points (default 1, the midpoint), then the
 dense check of the returned Trajectory, interval by interval. Where intervals break a limit
-by more than 0.1 %, their own margins m_k are raised (twice their excess) and the NLP is
+by more than 0.1 %, their own margins m_k are raised (by their excess) and the NLP is
 re-solved warm, at most :data:`LOCAL_BACKOFFS` times; what is still over goes to the uniform
 back-off of every solver (:mod:`spctom_casadi.solvers.certify`: every m_k raised to the
 measured excess, at most ``max_backoffs`` times). The local step matters for the linear
@@ -81,10 +81,14 @@ CONTROLS = ("linear", "constant", "jump")
 # Re-solves with a back-off local to the intervals whose dense check fails, before the
 # certificate's uniform back-off (which costs the whole motion the worst interval's excess:
 # elbow parabolic medium, linear form, N = 60: T +0.47 % uniform, +0.02 % local). Each is a
-# warm solve of 3-20 iterations; N = 200 takes 1, N = 60 and 100 took 5 and 3 (6 allowed:
-# an interval whose rate peaks between its check points needs a margin of ~15 %).
+# warm solve of 2-25 iterations; elbow parabolic medium at N = 60 / 100 / 150 / 200 takes
+# 2 / 2 / 3 / 1, the UR5 and Panda 3 (6 allowed: an interval whose rate peaks between its
+# check points can need a margin of ~15 %).
 LOCAL_BACKOFFS = 6
-LOCAL_GAIN = 2.0
+# Each round backs an interval off by this times its excess. 1, not 2 (docs/speed.md, fourth
+# round): a re-solve's iterations grow with the margin (elbow x1.2: 17 at 2x, 12 at 1x), and
+# the motion gives up only what it must (T 1e-5 ... 1e-3 lower on every problem backed off).
+LOCAL_GAIN = 1.0
 # The local check samples 4x denser than the certificate: the linear form's rate can peak
 # between the certificate's 9 points (tests/test_joint_limits.py at 16 points per interval:
 # 1.0020 with the local check at 8), so a plan that passes here passes there with room.
@@ -617,10 +621,10 @@ class Transcription:
 def _local_margins(local: np.ndarray, margin: float, ratios: np.ndarray, tolerance: float):
     """The intervals' own margins after a plan whose dense check gave ``ratios`` (one per
     interval): each interval over 1 + tolerance, and its two neighbours, backed off by
-    LOCAL_GAIN times the excess (:func:`backed_off`). Twice the excess, since the optimizer
-    rides the shrunk rows again and an interval's excess fell only ~3x per round backed off
-    by it once; the neighbours too, since the excess otherwise moves next door (the UR5's
-    joint velocities near the end: intervals 192, 194, 196 in turn)."""
+    LOCAL_GAIN times the excess (:func:`backed_off`). The optimizer rides the shrunk rows
+    again, so an interval can need a few rounds (at most 3 measured); the neighbours too,
+    since the excess otherwise moves next door (the UR5's joint velocities near the end:
+    intervals 192, 194, 196 in turn)."""
     excess = np.where(ratios > 1 + tolerance, ratios - 1, 0.0)
     spread = np.maximum(excess, np.maximum(np.r_[excess[1:], 0.0], np.r_[0.0, excess[:-1]]))
     grow = spread > 0
