@@ -90,7 +90,7 @@ def run(dyn, limits, label: str) -> None:
             out.append(f"{name} {err.status.value}")
             continue
         out.append(f"{name} {'+'.join(map(str, tr.calls))} it. T = {traj.motion_time:.8f}")
-    print(f"  {label:28s} " + " | ".join(out), flush=True)
+    print(f"  {label:36s} " + " | ".join(out), flush=True)
 
 
 def main() -> None:
