@@ -2,6 +2,7 @@
 cheaper (docs/speed.md, "Fourth round").
 
     python benchmarks/bench_ipopt_backoff.py [--path parabolic] [--limits medium]
+        [--robustness] [--arms UR5,Panda]
 
 The elbow, N = 200, the default (linear) pseudo-jerk, on the CasADi virtual machine
 (iteration counts do not depend on the code). For each variant four solves on one NLP: cold
@@ -11,19 +12,37 @@ with x1.2 (its answer must be the warm one's); each prints the Ipopt calls' iter
 back-off re-solves only (the first solve unchanged), and the back-off's gain
 (``LOCAL_GAIN``, the margin an interval gets per unit of its excess).
 
+``--robustness``: both gains over the problems of ``benchmarks/robustness.py`` (N = 200);
+``--arms``: issue 13's UR5 and Panda smooth plans (``bench_speed.py``'s set-up) under both
+gains and the Ipopt options of docs/speed.md's arm table (``[bench]`` extra needed).
+
 The variants reach into the transcription's private solve: measurements, not options to ship.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import sys
+from pathlib import Path as FsPath
 
 import numpy as np
 
 import spctom_casadi as sc
 from spctom_casadi.solvers import transcription
 from spctom_casadi.solvers.quintic import stretch_to_limits
-from spctom_casadi.solvers.transcription import WARM_OPTIONS, Transcription
+from spctom_casadi.solvers.transcription import WARM_OPTIONS, Transcription, solve_ipopt
+
+sys.path.insert(0, str(FsPath(__file__).resolve().parent))
+ARM_OPTIONS = {
+    "default": {},
+    "mu_oracle probing": {"ipopt.mu_oracle": "probing"},
+    "mu_oracle loqo": {"ipopt.mu_oracle": "loqo"},
+    "kkt-error": {"ipopt.adaptive_mu_globalization": "kkt-error"},
+    "monotone mu": {"ipopt.mu_strategy": "monotone"},
+    "no NLP scaling": {"ipopt.nlp_scaling_method": "none"},
+    "alpha_for_y min-dual-infeas": {"ipopt.alpha_for_y": "min-dual-infeas"},
+}
 
 PUSH = ("bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac", "mult_bound_push")
 RESOLVE_OPTIONS = {
@@ -93,11 +112,62 @@ def run(dyn, limits, label: str) -> None:
     print(f"  {label:36s} " + " | ".join(out), flush=True)
 
 
+def with_gains(label: str, plan) -> None:
+    """``plan()``'s iterations, back-off rounds and T under both gains."""
+    default_gain, out = transcription.LOCAL_GAIN, []
+    for gain in (1.0, 2.0):
+        transcription.LOCAL_GAIN = gain
+        traj = plan()
+        info = traj.info
+        out.append(
+            f"gain {gain:g}: {info.ipopt_iterations:3d} it., {info.local_backoffs} local / "
+            f"{info.backoffs} uniform, T = {traj.motion_time:.6f}, worst "
+            f"{traj.check_result.worst:.5f}"
+        )
+    transcription.LOCAL_GAIN = default_gain
+    print(f"  {label:36s} " + " | ".join(out), flush=True)
+
+
+def robustness() -> None:
+    import robustness as suite
+
+    print("\nrobustness problems, N = 200, linear (virtual machine unless cached)")
+    for problem in suite.problems():
+        if not problem.expect_failure:
+            dyn, limits = problem.build()
+            with_gains(problem.name, functools.partial(solve_ipopt, dyn, limits))
+
+
+def arms(names: str) -> None:
+    import bench_speed
+
+    from spctom_casadi.model.joint_path import waypoint_path
+    from spctom_casadi.model.urdf import load_urdf
+
+    for name in filter(None, names.split(",")):
+        rel, tip, waypoints = bench_speed.ARMS[name]
+        robot = load_urdf(bench_speed.robots_root() / rel, tip_link=tip)
+        path = waypoint_path(name.lower(), np.array(waypoints))
+        dyn = sc.PathDynamics(robot, path, check_position_limits=False)
+        limits = bench_speed.smooth_limits(robot.limits.planning_limits())
+        print(f"\n{name} smooth plan, N = 200, linear (virtual machine)")
+        for label, options in ARM_OPTIONS.items():
+            plan = functools.partial(solve_ipopt, dyn, limits, compile=False, ipopt_options=options)
+            with_gains(label, plan)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--path", default="parabolic")
     ap.add_argument("--limits", default="medium")
+    ap.add_argument("--robustness", action="store_true")
+    ap.add_argument("--arms", default="")
     args = ap.parse_args()
+    if args.robustness or args.arms:
+        if args.robustness:
+            robustness()
+        arms(args.arms)
+        return
     dyn = sc.PathDynamics(sc.load_robot("elbow"), sc.load_path(args.path), compile=False)
     limits = sc.load_limits("elbow", args.limits)
     print(f"elbow {args.path} {args.limits}, N = 200, linear (virtual machine)")

@@ -292,6 +292,26 @@ def pinocchio_toppra(urdf: FsPath, n: int, q_samples, s, limits: sc.Limits):
     return run, inv_dyn
 
 
+def robots_root() -> FsPath:
+    """example-robot-data's robots: it ships no Python module, its files live in cmeel's
+    prefix."""
+    root = FsPath(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share"
+    return root / "example-robot-data" / "robots"
+
+
+def smooth_limits(torque: sc.Limits) -> sc.Limits:
+    """The arms' smooth-plan limits: the URDF efforts, torque rates of 10 x effort per
+    second, the URDF velocities."""
+    return sc.Limits(
+        torque.torque_min,
+        torque.torque_max,
+        -10 * torque.torque_max,
+        10 * torque.torque_max,
+        name="10 x effort / s",
+        velocity_max=torque.velocity_max,
+    )
+
+
 def arm(name: str, root: FsPath, args) -> None:
     rel, tip, waypoints = ARMS[name]
     urdf = root / rel
@@ -305,14 +325,7 @@ def arm(name: str, root: FsPath, args) -> None:
     t_dyn, dyn = median(lambda: sc.PathDynamics(robot, path, **free), args.arm_repeat)
     t_vm, _ = median(lambda: sc.PathDynamics(robot, path, compile=False, **free), 1)
     torque = robot.limits.planning_limits()  # URDF efforts and velocities
-    smooth = sc.Limits(
-        torque.torque_min,
-        torque.torque_max,
-        -10 * torque.torque_max,
-        10 * torque.torque_max,
-        name="10 x effort / s",
-        velocity_max=torque.velocity_max,
-    )
+    smooth = smooth_limits(torque)
     s = np.linspace(0.0, 1.0, 2001)
     run, inv_dyn = pinocchio_toppra(urdf, robot.n, dyn.evaluate(s).q, s, torque)
     co = dyn.at(0.3)
@@ -374,9 +387,7 @@ def main() -> None:
     args = ap.parse_args()
     if compiled.disabled():
         print("SPCTOM_NO_COMPILE is set: every figure is the virtual machine's")
-    # example-robot-data ships no Python module: its files live in cmeel's prefix
-    root = FsPath(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share"
-    root = root / "example-robot-data" / "robots"
+    root = robots_root()
     elbow(args)
     for name in filter(None, args.arms.split(",")):
         arm(name, root, args)

@@ -20,7 +20,7 @@ is active, the rate ``a sddd + b sd sdd + c sd^3 + d sd`` moves along the interv
 its state terms, so a constant pseudo-jerk must stay O(h) below the continuous optimum: the
 motion time converges at first order (elbow parabolic medium, N = 200: +0.73 % above the
 mesh-converged optimum; the rate dips 3.9 % of its limit inside the intervals). The linear
-form follows the arc to O(h^2): +0.057 % at N = 200 (second order; the dip 0.12 %), in
+form follows the arc to O(h^2): +0.052 % at N = 200 (second order; the dip 0.14 %), in
 about the same time (28 Ipopt iterations against 27, one local back-off), with ~the same
 NLP size (one state more per node). The jumping form is as accurate at N = 200 but takes
 45 iterations. (On the URDF arms, velocity-limited, the linear form gains nothing and takes
