@@ -18,6 +18,14 @@ and prints T, Ipopt iterations, back-offs and the dense check's worst ratio:
   instead of tied equal, to let the mesh concentrate where the limits switch;
 - ``check_points = 0`` (jerk rows at the interval ends only, torque at the start).
 
+``--ipopt-cost`` (issue 13, fifth round): Ipopt's own time per iteration, compiled code,
+the default (linear) form. For each case and each option variant below one Transcription,
+solved cold from the stretched quintic and then warm with every jerk limit x1.2; the
+variants alternate within each of ``--repeat`` rounds (the machine is noisy) and the
+medians print: wall time of ``solve``, Ipopt iterations, the NLP functions' and Ipopt's own
+time per iteration (the Ipopt calls' wall time less CasADi's ``t_wall_nlp_*``), T.
+(``mehrotra_algorithm yes``, measured once: 3000 iterations, not converged; left out.)
+
 The variants subclass :class:`Transcription` and reach into its private build: they are
 measurements, not alternatives to ship.
 """
@@ -146,12 +154,98 @@ def variants(dyn, limits, control: str):
     yield "check_points = 0", Transcription, {"check_points": 0}, quintic
 
 
+COST_VARIANTS = {
+    "default": {},
+    "mu_oracle probing": {"ipopt.mu_oracle": "probing"},
+    "quality_function_max_section_steps 4": {"ipopt.quality_function_max_section_steps": 4},
+    "quality_function_max_section_steps 2": {"ipopt.quality_function_max_section_steps": 2},
+    "quality_function_norm_type max-norm": {"ipopt.quality_function_norm_type": "max-norm"},
+    "quality_function_norm_type 1-norm": {"ipopt.quality_function_norm_type": "1-norm"},
+    "adaptive_mu_globalization never-monotone": {
+        "ipopt.adaptive_mu_globalization": "never-monotone-mode"
+    },
+    "mumps_pivot_order 0 (AMD)": {"ipopt.mumps_pivot_order": 0},
+    "mumps_pivot_order 6 (QAMD)": {"ipopt.mumps_pivot_order": 6},
+    "mumps_pivot_order 7 (auto)": {"ipopt.mumps_pivot_order": 7},
+    "mumps_pivot_order 4 (PORD)": {"ipopt.mumps_pivot_order": 4},
+    "mumps_pivot_order 5 (METIS)": {"ipopt.mumps_pivot_order": 5},
+    "fast_step_computation yes": {"ipopt.fast_step_computation": "yes"},
+    "min_refinement_steps 0": {"ipopt.min_refinement_steps": 0},
+    "fast_step + min_refinement 0": {
+        "ipopt.fast_step_computation": "yes",
+        "ipopt.min_refinement_steps": 0,
+    },
+    "mumps_mem_percent 100": {"ipopt.mumps_mem_percent": 100},
+    "linear_system_scaling none": {"ipopt.linear_system_scaling": "none"},
+}
+
+
+class TimedTranscription(Transcription):
+    """The default NLP; every Ipopt call's wall time, NLP-function time and iterations add up."""
+
+    def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
+        t0 = time.perf_counter()
+        sol = super()._solve_nlp(w0, p, bounds, warm)
+        wall, st = time.perf_counter() - t0, self._stats
+        functions = sum(v for k, v in st.items() if k.startswith("t_wall_nlp"))
+        self.cost += np.array([wall, functions, st["iter_count"]])
+        return sol
+
+
+def ipopt_cost(cases: str, variants_: list[str], repeat: int) -> None:
+    robot = sc.load_robot("elbow")
+    for case in cases.split(","):
+        path_name, limit_name = case.split(":")
+        dyn = sc.PathDynamics(robot, sc.load_path(path_name), compile=True)
+        limits = sc.load_limits("elbow", limit_name)
+        hi = limits.scale_jerk(1.2)
+        guess = initial_guess(dyn, limits, "quintic")
+        trs = {
+            v: TimedTranscription(
+                dyn, 200, limits=limits, compile=True, ipopt_options=COST_VARIANTS[v]
+            )
+            for v in variants_
+        }
+        rows = {v: [] for v in variants_}
+        for _ in range(repeat):
+            for v, tr in trs.items():
+                row = []
+                for lim, g in ((limits, guess), (hi, None)):
+                    tr.cost = np.zeros(3)
+                    t0 = time.perf_counter()
+                    try:
+                        T = tr.solve(lim, g).motion_time
+                    except (sc.PlanningError, ValueError):  # failed (or no start): T nan
+                        T = np.nan
+                    wall, (ipopt, functions, it) = time.perf_counter() - t0, tr.cost
+                    own = (ipopt - functions) / it
+                    row += [wall, it, functions / it, own, T]
+                rows[v].append(row)
+        print(f"\nelbow {path_name} {limit_name}, N = 200, linear, {trs['default']._cold_code}")
+        print(f"  {'variant':42s} cold: s, it., fun/it, own/it [ms], T | warm x1.2: the same")
+        for v, r in rows.items():
+            m = np.median(np.array(r), axis=0)
+            out = [
+                f"{m[k]:.3f} s {m[k + 1]:3.0f} it. {1e3 * m[k + 2]:.2f} {1e3 * m[k + 3]:.2f} ms "
+                f"T {m[k + 4]:.7f}"
+                for k in (0, 5)
+            ]
+            print(f"  {v:42s} " + " | ".join(out), flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="parabolic:medium,circular:medium,line:low")
     ap.add_argument("--intervals", type=int, default=200)
     ap.add_argument("--control", default="constant", help="the pseudo-jerk of the variants")
+    ap.add_argument("--ipopt-cost", action="store_true", help="Ipopt's own time per iteration")
+    ap.add_argument("--variants", default=",".join(COST_VARIANTS), help="for --ipopt-cost")
+    ap.add_argument("--repeat", type=int, default=3, help="for --ipopt-cost")
     args = ap.parse_args()
+    if args.ipopt_cost:
+        variants_ = ["default"] + [v for v in args.variants.split(",") if v != "default"]
+        ipopt_cost(args.cases, variants_, args.repeat)
+        return
     robot = sc.load_robot("elbow")
     for case in args.cases.split(","):
         path_name, limit_name = case.split(":")
