@@ -24,6 +24,12 @@ solved cold from the stretched quintic and then warm with every jerk limit x1.2;
 variants alternate within each of ``--repeat`` rounds (the machine is noisy) and the
 medians print: wall time of ``solve``, Ipopt iterations, the NLP functions' and Ipopt's own
 time per iteration (the Ipopt calls' wall time less CasADi's ``t_wall_nlp_*``), T.
+``--ipopt-cost --robustness``: the same variants (``--variants``) over the problems of
+``benchmarks/robustness.py`` (N = 200, cold, the virtual machine: most are not cached;
+functions' time is the same for every variant), each plan re-checked as the suite does (4x
+denser, and independently of the path coefficients); totals at the end.
+``--ipopt-cost --arms UR5,Panda``: the same on issue 13's arm plans (``bench_speed.py``'s
+set-up, compiled code, ``[bench]`` extra needed), cold from the stretched quintic.
 (``mehrotra_algorithm yes``, measured once: 3000 iterations, not converged; left out.)
 
 The variants subclass :class:`Transcription` and reach into its private build: they are
@@ -33,7 +39,9 @@ measurements, not alternatives to ship.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path as FsPath
 
 import casadi as ca
 import numpy as np
@@ -42,6 +50,8 @@ import spctom_casadi as sc
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.quintic import quintic_trajectory
 from spctom_casadi.solvers.transcription import IPOPT_OPTIONS, Transcription, initial_guess
+
+sys.path.insert(0, str(FsPath(__file__).resolve().parent))  # robustness.py, for --robustness
 
 
 class ScaledSteps(Transcription):
@@ -233,6 +243,108 @@ def ipopt_cost(cases: str, variants_: list[str], repeat: int) -> None:
             print(f"  {v:42s} " + " | ".join(out), flush=True)
 
 
+def arms_cost(names: str, variants_: list[str], repeat: int) -> None:
+    import bench_speed
+
+    from spctom_casadi.model.joint_path import waypoint_path
+    from spctom_casadi.model.urdf import load_urdf
+
+    for name in filter(None, names.split(",")):
+        rel, tip, waypoints = bench_speed.ARMS[name]
+        robot = load_urdf(bench_speed.robots_root() / rel, tip_link=tip)
+        path = waypoint_path(name.lower(), np.array(waypoints))
+        dyn = sc.PathDynamics(robot, path, compile=True, check_position_limits=False)
+        limits = bench_speed.smooth_limits(robot.limits.planning_limits())
+        guess = initial_guess(dyn, limits, "quintic")
+        trs = {
+            v: TimedTranscription(
+                dyn, 200, limits=limits, compile=True, ipopt_options=COST_VARIANTS[v]
+            )
+            for v in variants_
+        }
+        runs = {v: [] for v in variants_}
+        for _ in range(repeat):
+            for v, tr in trs.items():
+                tr.cost = np.zeros(3)
+                t0 = time.perf_counter()
+                traj = tr.solve(limits, guess)
+                ipopt, functions, it = tr.cost
+                info = traj.info
+                runs[v].append(
+                    (
+                        time.perf_counter() - t0,
+                        it,
+                        1e3 * (ipopt - functions) / it,
+                        1e3 * functions / it,
+                        info.local_backoffs,
+                        info.backoffs,
+                        traj.motion_time,
+                        traj.check(per_interval=32).worst,
+                    )
+                )
+        print(
+            f"\n{name} smooth plan, N = 200, linear, {trs['default']._cold_code}: median of "
+            f"{repeat}: wall, it., own / functions ms per it., local / uniform back-offs, T, "
+            "worst (4x denser)"
+        )
+        for v, r in runs.items():
+            m = np.median(np.array(r), axis=0)
+            print(
+                f"  {v:42s} {m[0]:.3f} s {m[1]:3.0f} it. {m[2]:.2f} / {m[3]:.2f} ms "
+                f"{m[4]:.0f}/{m[5]:.0f} T {m[6]:.8f} worst {m[7]:.5f}  (walls "
+                + ", ".join(f"{x[0]:.3f}" for x in r)
+                + ")",
+                flush=True,
+            )
+
+
+def robustness_cost(variants_: list[str], repeat: int) -> None:
+    import robustness as suite
+
+    from spctom_casadi.analysis import recheck
+
+    total = {v: np.zeros(5) for v in variants_}  # wall, Ipopt's own, iterations, local, uniform
+    print("robustness problems, N = 200, linear, virtual machine; per variant: wall s, it.,")
+    print("own ms/it, local / uniform back-offs, T, worst ratio (4x denser), independent")
+    for problem in suite.problems():
+        if problem.expect_failure:
+            continue
+        dyn, limits = problem.build()
+        guess = initial_guess(dyn, limits, "quintic")
+        trs = {
+            v: TimedTranscription(
+                dyn, 200, limits=limits, compile=False, ipopt_options=COST_VARIANTS[v]
+            )
+            for v in variants_
+        }
+        runs = {v: [] for v in variants_}
+        for _ in range(repeat):
+            for v, tr in trs.items():
+                tr.cost = np.zeros(3)
+                t0 = time.perf_counter()
+                traj = tr.solve(limits, guess)
+                runs[v].append((time.perf_counter() - t0, tr.cost.copy(), traj))
+        print(problem.name)
+        for v, rs in runs.items():
+            wall = float(np.median([r[0] for r in rs]))
+            ipopt, functions, it = rs[0][1]
+            traj = rs[0][2]
+            info = traj.info
+            independent = max(
+                r for r in recheck.worst_ratios(traj, per_interval=32).values() if r is not None
+            )
+            total[v] += [wall, ipopt - functions, it, info.local_backoffs, info.backoffs]
+            print(
+                f"  {v:42s} {wall:6.3f} s {it:4.0f} it. {1e3 * (ipopt - functions) / it:5.2f} "
+                f"ms {info.local_backoffs}/{info.backoffs} T {traj.motion_time:.8f} worst "
+                f"{traj.check(per_interval=32).worst:.5f} {independent:.5f}",
+                flush=True,
+            )
+    print("totals: wall s, Ipopt's own s, iterations, local / uniform back-offs")
+    for v, (wall, own, it, local, uniform) in total.items():
+        print(f"  {v:42s} {wall:7.3f} s {own:6.3f} s {it:5.0f} it. {local:.0f} / {uniform:.0f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="parabolic:medium,circular:medium,line:low")
@@ -241,9 +353,17 @@ def main() -> None:
     ap.add_argument("--ipopt-cost", action="store_true", help="Ipopt's own time per iteration")
     ap.add_argument("--variants", default=",".join(COST_VARIANTS), help="for --ipopt-cost")
     ap.add_argument("--repeat", type=int, default=3, help="for --ipopt-cost")
+    ap.add_argument("--robustness", action="store_true", help="for --ipopt-cost")
+    ap.add_argument("--arms", default="", help="for --ipopt-cost, e.g. UR5,Panda")
     args = ap.parse_args()
     if args.ipopt_cost:
         variants_ = ["default"] + [v for v in args.variants.split(",") if v != "default"]
+        if args.arms:
+            arms_cost(args.arms, variants_, args.repeat)
+            return
+        if args.robustness:
+            robustness_cost(variants_, args.repeat)
+            return
         ipopt_cost(args.cases, variants_, args.repeat)
         return
     robot = sc.load_robot("elbow")
