@@ -143,6 +143,13 @@ IPOPT_OPTIONS = {
     "ipopt.mumps_permuting_scaling": 0,
     "ipopt.mumps_pivot_order": 2,
     "ipopt.mumps_pivtol": 1e-8,
+    # No residual check (nor iterative refinement) of each KKT solve: MUMPS solves these
+    # systems well enough, and every plan is certified afterwards anyway. Ipopt's own time
+    # per iteration -12..-26 % (elbow 4.2-4.8 -> 3.6-4.2 ms), the same iterations and T (8
+    # digits) on the elbow cases and the UR5 / Panda (1.31 -> 1.17 s, 1.10 -> 0.99 s), the
+    # robustness problems 634 -> 629 iterations, the same back-offs, total 9.8 -> 9.1 s
+    # (docs/speed.md, "Fifth round"; benchmarks/bench_ipopt_variants.py --ipopt-cost).
+    "ipopt.fast_step_computation": "yes",
 }
 # A re-solve from the last solution and its multipliers (same limits: 1 iteration; jerk
 # limits x0.8 ... x1.2: 14-23 instead of 47-61 cold; without the multipliers the re-solve is
