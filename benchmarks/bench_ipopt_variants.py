@@ -28,6 +28,8 @@ time per iteration (the Ipopt calls' wall time less CasADi's ``t_wall_nlp_*``), 
 ``benchmarks/robustness.py`` (N = 200, cold, the virtual machine: most are not cached;
 functions' time is the same for every variant), each plan re-checked as the suite does (4x
 denser, and independently of the path coefficients); totals at the end.
+``--variants "torque rows at the interval starts only"`` (with ``--robustness``): the NLP
+without the midpoint torque rows.
 ``--ipopt-cost --arms UR5,Panda``: the same on issue 13's arm plans (``bench_speed.py``'s
 set-up, compiled code, ``[bench]`` extra needed), cold from the stretched quintic.
 (``mehrotra_algorithm yes``, measured once: 3000 iterations, not converged; left out.)
@@ -49,7 +51,12 @@ import numpy as np
 import spctom_casadi as sc
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.quintic import quintic_trajectory
-from spctom_casadi.solvers.transcription import IPOPT_OPTIONS, Transcription, initial_guess
+from spctom_casadi.solvers.transcription import (
+    IPOPT_OPTIONS,
+    Transcription,
+    _end_rows_function,
+    initial_guess,
+)
 
 sys.path.insert(0, str(FsPath(__file__).resolve().parent))  # robustness.py, for --robustness
 
@@ -243,6 +250,33 @@ def ipopt_cost(cases: str, variants_: list[str], repeat: int) -> None:
             print(f"  {v:42s} " + " | ".join(out), flush=True)
 
 
+class StartTorqueRows(TimedTranscription):
+    """The default NLP without the torque rows at the midpoints (only at the interval
+    starts; the torque-rate rows still at start and midpoint): fewer rows in the KKT system."""
+
+    def _build(self, options, compile, coefficients, key_code) -> None:
+        N, (r2, r3) = self.N, self._r
+        self._ng = (5 * N - 1, N * r2, (N * (self.points - 1) + 1) * r3)
+        self._options = IPOPT_OPTIONS | options
+        self._source = NlpSource(lambda: self._graph[1], "", "", False)
+        self.solver, self._cold_code = self._source.solver("start_torque", self._options)
+        self._warm, self._multipliers = None, None
+
+    def rows(self, H, X, U, p):
+        N, (r2, r3) = self.N, self._r
+        cuts = np.cumsum([0, r2, r2, r3, r3])
+        prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
+        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
+        scale = ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
+        torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque[:r2, :], jerk))
+        end = _end_rows_function(self._K, r3)
+        jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
+        return ca.vec(defect), torque, jerk
+
+
+ROW_VARIANTS = {"torque rows at the interval starts only": StartTorqueRows}
+
+
 def arms_cost(names: str, variants_: list[str], repeat: int) -> None:
     import bench_speed
 
@@ -312,8 +346,8 @@ def robustness_cost(variants_: list[str], repeat: int) -> None:
         dyn, limits = problem.build()
         guess = initial_guess(dyn, limits, "quintic")
         trs = {
-            v: TimedTranscription(
-                dyn, 200, limits=limits, compile=False, ipopt_options=COST_VARIANTS[v]
+            v: ROW_VARIANTS.get(v, TimedTranscription)(
+                dyn, 200, limits=limits, compile=False, ipopt_options=COST_VARIANTS.get(v, {})
             )
             for v in variants_
         }
@@ -322,10 +356,16 @@ def robustness_cost(variants_: list[str], repeat: int) -> None:
             for v, tr in trs.items():
                 tr.cost = np.zeros(3)
                 t0 = time.perf_counter()
-                traj = tr.solve(limits, guess)
+                try:
+                    traj = tr.solve(limits, guess)
+                except sc.PlanningError as err:
+                    print(f"  {problem.name}: {v}: {err.status.value}: {err}")
+                    continue
                 runs[v].append((time.perf_counter() - t0, tr.cost.copy(), traj))
         print(problem.name)
         for v, rs in runs.items():
+            if not rs:
+                continue
             wall = float(np.median([r[0] for r in rs]))
             ipopt, functions, it = rs[0][1]
             traj = rs[0][2]
@@ -358,6 +398,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.ipopt_cost:
         variants_ = ["default"] + [v for v in args.variants.split(",") if v != "default"]
+        if not args.robustness and set(variants_) & set(ROW_VARIANTS):
+            ap.error("row variants run with --robustness only")
         if args.arms:
             arms_cost(args.arms, variants_, args.repeat)
             return
