@@ -32,7 +32,9 @@ denser, and independently of the path coefficients); totals at the end.
 without the midpoint torque rows.
 ``--ipopt-cost --arms UR5,Panda``: the same on issue 13's arm plans (``bench_speed.py``'s
 set-up, compiled code, ``[bench]`` extra needed), cold from the stretched quintic.
-(``mehrotra_algorithm yes``, measured once: 3000 iterations, not converged; left out.)
+(``fast_step_computation no`` is the default before the fifth round; docs/speed.md's
+"default" column was measured then, so its "fast_step_computation yes" rows are today's
+default. ``mehrotra_algorithm yes``, measured once: 3000 iterations, not converged; left out.)
 
 The variants subclass :class:`Transcription` and reach into its private build: they are
 measurements, not alternatives to ship.
@@ -173,6 +175,7 @@ def variants(dyn, limits, control: str):
 
 COST_VARIANTS = {
     "default": {},
+    "fast_step_computation no": {"ipopt.fast_step_computation": "no"},  # the fourth round's
     "mu_oracle probing": {"ipopt.mu_oracle": "probing"},
     "quality_function_max_section_steps 4": {"ipopt.quality_function_max_section_steps": 4},
     "quality_function_max_section_steps 2": {"ipopt.quality_function_max_section_steps": 2},
@@ -277,6 +280,31 @@ class StartTorqueRows(TimedTranscription):
 ROW_VARIANTS = {"torque rows at the interval starts only": StartTorqueRows}
 
 
+def alternate(dyn, limits, variants_: list[str], repeat: int, compile, label: str = ""):
+    """Each variant's NLP solved cold from the stretched quintic, the variants alternated in
+    each of ``repeat`` rounds: {variant: [(wall, (Ipopt, functions, iterations), traj)]}
+    (a failed solve is printed and left out) and the default's code."""
+    guess = initial_guess(dyn, limits, "quintic")
+    trs = {
+        v: ROW_VARIANTS.get(v, TimedTranscription)(
+            dyn, 200, limits=limits, compile=compile, ipopt_options=COST_VARIANTS.get(v, {})
+        )
+        for v in variants_
+    }
+    runs = {v: [] for v in variants_}
+    for _ in range(repeat):
+        for v, tr in trs.items():
+            tr.cost = np.zeros(3)
+            t0 = time.perf_counter()
+            try:
+                traj = tr.solve(limits, guess)
+            except sc.PlanningError as err:
+                print(f"  {label}: {v}: {err.status.value}: {err}")
+                continue
+            runs[v].append((time.perf_counter() - t0, tr.cost.copy(), traj))
+    return runs, trs["default"]._cold_code
+
+
 def arms_cost(names: str, variants_: list[str], repeat: int) -> None:
     import bench_speed
 
@@ -289,39 +317,26 @@ def arms_cost(names: str, variants_: list[str], repeat: int) -> None:
         path = waypoint_path(name.lower(), np.array(waypoints))
         dyn = sc.PathDynamics(robot, path, compile=True, check_position_limits=False)
         limits = bench_speed.smooth_limits(robot.limits.planning_limits())
-        guess = initial_guess(dyn, limits, "quintic")
-        trs = {
-            v: TimedTranscription(
-                dyn, 200, limits=limits, compile=True, ipopt_options=COST_VARIANTS[v]
-            )
-            for v in variants_
-        }
-        runs = {v: [] for v in variants_}
-        for _ in range(repeat):
-            for v, tr in trs.items():
-                tr.cost = np.zeros(3)
-                t0 = time.perf_counter()
-                traj = tr.solve(limits, guess)
-                ipopt, functions, it = tr.cost
-                info = traj.info
-                runs[v].append(
-                    (
-                        time.perf_counter() - t0,
-                        it,
-                        1e3 * (ipopt - functions) / it,
-                        1e3 * functions / it,
-                        info.local_backoffs,
-                        info.backoffs,
-                        traj.motion_time,
-                        traj.check(per_interval=32).worst,
-                    )
-                )
+        runs, code = alternate(dyn, limits, variants_, repeat, compile=True)
         print(
-            f"\n{name} smooth plan, N = 200, linear, {trs['default']._cold_code}: median of "
+            f"\n{name} smooth plan, N = 200, linear, {code}: median of "
             f"{repeat}: wall, it., own / functions ms per it., local / uniform back-offs, T, "
             "worst (4x denser)"
         )
-        for v, r in runs.items():
+        for v, rs in runs.items():
+            r = [
+                (
+                    wall,
+                    it,
+                    1e3 * (ipopt - fun) / it,
+                    1e3 * fun / it,
+                    traj.info.local_backoffs,
+                    traj.info.backoffs,
+                    traj.motion_time,
+                    traj.check(per_interval=32).worst,
+                )
+                for wall, (ipopt, fun, it), traj in rs
+            ]
             m = np.median(np.array(r), axis=0)
             print(
                 f"  {v:42s} {m[0]:.3f} s {m[1]:3.0f} it. {m[2]:.2f} / {m[3]:.2f} ms "
@@ -344,24 +359,7 @@ def robustness_cost(variants_: list[str], repeat: int) -> None:
         if problem.expect_failure:
             continue
         dyn, limits = problem.build()
-        guess = initial_guess(dyn, limits, "quintic")
-        trs = {
-            v: ROW_VARIANTS.get(v, TimedTranscription)(
-                dyn, 200, limits=limits, compile=False, ipopt_options=COST_VARIANTS.get(v, {})
-            )
-            for v in variants_
-        }
-        runs = {v: [] for v in variants_}
-        for _ in range(repeat):
-            for v, tr in trs.items():
-                tr.cost = np.zeros(3)
-                t0 = time.perf_counter()
-                try:
-                    traj = tr.solve(limits, guess)
-                except sc.PlanningError as err:
-                    print(f"  {problem.name}: {v}: {err.status.value}: {err}")
-                    continue
-                runs[v].append((time.perf_counter() - t0, tr.cost.copy(), traj))
+        runs, _ = alternate(dyn, limits, variants_, repeat, compile=False, label=problem.name)
         print(problem.name)
         for v, rs in runs.items():
             if not rs:
