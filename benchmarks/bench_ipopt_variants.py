@@ -18,6 +18,24 @@ and prints T, Ipopt iterations, back-offs and the dense check's worst ratio:
   instead of tied equal, to let the mesh concentrate where the limits switch;
 - ``check_points = 0`` (jerk rows at the interval ends only, torque at the start).
 
+``--ipopt-cost`` (issue 13, fifth round): Ipopt's own time per iteration, compiled code,
+the default (linear) form. For each case and each option variant below one Transcription,
+solved cold from the stretched quintic and then warm with every jerk limit x1.2; the
+variants alternate within each of ``--repeat`` rounds (the machine is noisy) and the
+medians print: wall time of ``solve``, Ipopt iterations, the NLP functions' and Ipopt's own
+time per iteration (the Ipopt calls' wall time less CasADi's ``t_wall_nlp_*``), T.
+``--ipopt-cost --robustness``: the same variants (``--variants``) over the problems of
+``benchmarks/robustness.py`` (N = 200, cold, the virtual machine: most are not cached;
+functions' time is the same for every variant), each plan re-checked as the suite does (4x
+denser, and independently of the path coefficients); totals at the end.
+``--variants "torque rows at the interval starts only"`` (with ``--robustness``): the NLP
+without the midpoint torque rows.
+``--ipopt-cost --arms UR5,Panda``: the same on issue 13's arm plans (``bench_speed.py``'s
+set-up, compiled code, ``[bench]`` extra needed), cold from the stretched quintic.
+(``fast_step_computation no`` is the default before the fifth round; docs/speed.md's
+"default" column was measured then, so its "fast_step_computation yes" rows are today's
+default. ``mehrotra_algorithm yes``, measured once: 3000 iterations, not converged; left out.)
+
 The variants subclass :class:`Transcription` and reach into its private build: they are
 measurements, not alternatives to ship.
 """
@@ -25,7 +43,9 @@ measurements, not alternatives to ship.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path as FsPath
 
 import casadi as ca
 import numpy as np
@@ -33,7 +53,14 @@ import numpy as np
 import spctom_casadi as sc
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.quintic import quintic_trajectory
-from spctom_casadi.solvers.transcription import IPOPT_OPTIONS, Transcription, initial_guess
+from spctom_casadi.solvers.transcription import (
+    IPOPT_OPTIONS,
+    Transcription,
+    _end_rows_function,
+    initial_guess,
+)
+
+sys.path.insert(0, str(FsPath(__file__).resolve().parent))  # robustness.py, for --robustness
 
 
 class ScaledSteps(Transcription):
@@ -146,12 +173,239 @@ def variants(dyn, limits, control: str):
     yield "check_points = 0", Transcription, {"check_points": 0}, quintic
 
 
+COST_VARIANTS = {
+    "default": {},
+    "fast_step_computation no": {"ipopt.fast_step_computation": "no"},  # the fourth round's
+    "mu_oracle probing": {"ipopt.mu_oracle": "probing"},
+    "quality_function_max_section_steps 4": {"ipopt.quality_function_max_section_steps": 4},
+    "quality_function_max_section_steps 2": {"ipopt.quality_function_max_section_steps": 2},
+    "quality_function_norm_type max-norm": {"ipopt.quality_function_norm_type": "max-norm"},
+    "quality_function_norm_type 1-norm": {"ipopt.quality_function_norm_type": "1-norm"},
+    "adaptive_mu_globalization never-monotone": {
+        "ipopt.adaptive_mu_globalization": "never-monotone-mode"
+    },
+    "mumps_pivot_order 0 (AMD)": {"ipopt.mumps_pivot_order": 0},
+    "mumps_pivot_order 6 (QAMD)": {"ipopt.mumps_pivot_order": 6},
+    "mumps_pivot_order 7 (auto)": {"ipopt.mumps_pivot_order": 7},
+    "mumps_pivot_order 4 (PORD)": {"ipopt.mumps_pivot_order": 4},
+    "mumps_pivot_order 5 (METIS)": {"ipopt.mumps_pivot_order": 5},
+    "fast_step_computation yes": {"ipopt.fast_step_computation": "yes"},
+    "min_refinement_steps 0": {"ipopt.min_refinement_steps": 0},
+    "fast_step + min_refinement 0": {
+        "ipopt.fast_step_computation": "yes",
+        "ipopt.min_refinement_steps": 0,
+    },
+    "mumps_mem_percent 100": {"ipopt.mumps_mem_percent": 100},
+    "linear_system_scaling none": {"ipopt.linear_system_scaling": "none"},
+}
+
+
+class TimedTranscription(Transcription):
+    """The default NLP; every Ipopt call's wall time, NLP-function time and iterations add up."""
+
+    def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
+        t0 = time.perf_counter()
+        sol = super()._solve_nlp(w0, p, bounds, warm)
+        wall, st = time.perf_counter() - t0, self._stats
+        functions = sum(v for k, v in st.items() if k.startswith("t_wall_nlp"))
+        self.cost += np.array([wall, functions, st["iter_count"]])
+        return sol
+
+
+def ipopt_cost(cases: str, variants_: list[str], repeat: int) -> None:
+    robot = sc.load_robot("elbow")
+    for case in cases.split(","):
+        path_name, limit_name = case.split(":")
+        dyn = sc.PathDynamics(robot, sc.load_path(path_name), compile=True)
+        limits = sc.load_limits("elbow", limit_name)
+        hi = limits.scale_jerk(1.2)
+        guess = initial_guess(dyn, limits, "quintic")
+        trs = {
+            v: TimedTranscription(
+                dyn, 200, limits=limits, compile=True, ipopt_options=COST_VARIANTS[v]
+            )
+            for v in variants_
+        }
+        rows = {v: [] for v in variants_}
+        for _ in range(repeat):
+            for v, tr in trs.items():
+                row = []
+                for lim, g in ((limits, guess), (hi, None)):
+                    tr.cost = np.zeros(3)
+                    t0 = time.perf_counter()
+                    try:
+                        T = tr.solve(lim, g).motion_time
+                    except (sc.PlanningError, ValueError):  # failed (or no start): T nan
+                        T = np.nan
+                    wall, (ipopt, functions, it) = time.perf_counter() - t0, tr.cost
+                    own = (ipopt - functions) / it
+                    row += [wall, it, functions / it, own, T]
+                rows[v].append(row)
+        print(f"\nelbow {path_name} {limit_name}, N = 200, linear, {trs['default']._cold_code}")
+        print(f"  {'variant':42s} cold: s, it., fun/it, own/it [ms], T | warm x1.2: the same")
+        for v, r in rows.items():
+            m = np.median(np.array(r), axis=0)
+            out = [
+                f"{m[k]:.3f} s {m[k + 1]:3.0f} it. {1e3 * m[k + 2]:.2f} {1e3 * m[k + 3]:.2f} ms "
+                f"T {m[k + 4]:.7f}"
+                for k in (0, 5)
+            ]
+            print(f"  {v:42s} " + " | ".join(out), flush=True)
+
+
+class StartTorqueRows(TimedTranscription):
+    """The default NLP without the torque rows at the midpoints (only at the interval
+    starts; the torque-rate rows still at start and midpoint): fewer rows in the KKT system."""
+
+    def _build(self, options, compile, coefficients, key_code) -> None:
+        N, (r2, r3) = self.N, self._r
+        self._ng = (5 * N - 1, N * r2, (N * (self.points - 1) + 1) * r3)
+        self._options = IPOPT_OPTIONS | options
+        self._source = NlpSource(lambda: self._graph[1], "", "", False)
+        self.solver, self._cold_code = self._source.solver("start_torque", self._options)
+        self._warm, self._multipliers = None, None
+
+    def rows(self, H, X, U, p):
+        N, (r2, r3) = self.N, self._r
+        cuts = np.cumsum([0, r2, r2, r3, r3])
+        prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
+        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
+        scale = ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
+        torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque[:r2, :], jerk))
+        end = _end_rows_function(self._K, r3)
+        jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
+        return ca.vec(defect), torque, jerk
+
+
+ROW_VARIANTS = {"torque rows at the interval starts only": StartTorqueRows}
+
+
+def alternate(dyn, limits, variants_: list[str], repeat: int, compile, label: str = ""):
+    """Each variant's NLP solved cold from the stretched quintic, the variants alternated in
+    each of ``repeat`` rounds: {variant: [(wall, (Ipopt, functions, iterations), traj)]}
+    (a failed solve is printed and left out) and the default's code."""
+    guess = initial_guess(dyn, limits, "quintic")
+    trs = {
+        v: ROW_VARIANTS.get(v, TimedTranscription)(
+            dyn, 200, limits=limits, compile=compile, ipopt_options=COST_VARIANTS.get(v, {})
+        )
+        for v in variants_
+    }
+    runs = {v: [] for v in variants_}
+    for _ in range(repeat):
+        for v, tr in trs.items():
+            tr.cost = np.zeros(3)
+            t0 = time.perf_counter()
+            try:
+                traj = tr.solve(limits, guess)
+            except sc.PlanningError as err:
+                print(f"  {label}: {v}: {err.status.value}: {err}")
+                continue
+            runs[v].append((time.perf_counter() - t0, tr.cost.copy(), traj))
+    return runs, trs["default"]._cold_code
+
+
+def arms_cost(names: str, variants_: list[str], repeat: int) -> None:
+    import bench_speed
+
+    from spctom_casadi.model.joint_path import waypoint_path
+    from spctom_casadi.model.urdf import load_urdf
+
+    for name in filter(None, names.split(",")):
+        rel, tip, waypoints = bench_speed.ARMS[name]
+        robot = load_urdf(bench_speed.robots_root() / rel, tip_link=tip)
+        path = waypoint_path(name.lower(), np.array(waypoints))
+        dyn = sc.PathDynamics(robot, path, compile=True, check_position_limits=False)
+        limits = bench_speed.smooth_limits(robot.limits.planning_limits())
+        runs, code = alternate(dyn, limits, variants_, repeat, compile=True)
+        print(
+            f"\n{name} smooth plan, N = 200, linear, {code}: median of "
+            f"{repeat}: wall, it., own / functions ms per it., local / uniform back-offs, T, "
+            "worst (4x denser)"
+        )
+        for v, rs in runs.items():
+            r = [
+                (
+                    wall,
+                    it,
+                    1e3 * (ipopt - fun) / it,
+                    1e3 * fun / it,
+                    traj.info.local_backoffs,
+                    traj.info.backoffs,
+                    traj.motion_time,
+                    traj.check(per_interval=32).worst,
+                )
+                for wall, (ipopt, fun, it), traj in rs
+            ]
+            m = np.median(np.array(r), axis=0)
+            print(
+                f"  {v:42s} {m[0]:.3f} s {m[1]:3.0f} it. {m[2]:.2f} / {m[3]:.2f} ms "
+                f"{m[4]:.0f}/{m[5]:.0f} T {m[6]:.8f} worst {m[7]:.5f}  (walls "
+                + ", ".join(f"{x[0]:.3f}" for x in r)
+                + ")",
+                flush=True,
+            )
+
+
+def robustness_cost(variants_: list[str], repeat: int) -> None:
+    import robustness as suite
+
+    from spctom_casadi.analysis import recheck
+
+    total = {v: np.zeros(5) for v in variants_}  # wall, Ipopt's own, iterations, local, uniform
+    print("robustness problems, N = 200, linear, virtual machine; per variant: wall s, it.,")
+    print("own ms/it, local / uniform back-offs, T, worst ratio (4x denser), independent")
+    for problem in suite.problems():
+        if problem.expect_failure:
+            continue
+        dyn, limits = problem.build()
+        runs, _ = alternate(dyn, limits, variants_, repeat, compile=False, label=problem.name)
+        print(problem.name)
+        for v, rs in runs.items():
+            if not rs:
+                continue
+            wall = float(np.median([r[0] for r in rs]))
+            ipopt, functions, it = rs[0][1]
+            traj = rs[0][2]
+            info = traj.info
+            independent = max(
+                r for r in recheck.worst_ratios(traj, per_interval=32).values() if r is not None
+            )
+            total[v] += [wall, ipopt - functions, it, info.local_backoffs, info.backoffs]
+            print(
+                f"  {v:42s} {wall:6.3f} s {it:4.0f} it. {1e3 * (ipopt - functions) / it:5.2f} "
+                f"ms {info.local_backoffs}/{info.backoffs} T {traj.motion_time:.8f} worst "
+                f"{traj.check(per_interval=32).worst:.5f} {independent:.5f}",
+                flush=True,
+            )
+    print("totals: wall s, Ipopt's own s, iterations, local / uniform back-offs")
+    for v, (wall, own, it, local, uniform) in total.items():
+        print(f"  {v:42s} {wall:7.3f} s {own:6.3f} s {it:5.0f} it. {local:.0f} / {uniform:.0f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="parabolic:medium,circular:medium,line:low")
     ap.add_argument("--intervals", type=int, default=200)
     ap.add_argument("--control", default="constant", help="the pseudo-jerk of the variants")
+    ap.add_argument("--ipopt-cost", action="store_true", help="Ipopt's own time per iteration")
+    ap.add_argument("--variants", default=",".join(COST_VARIANTS), help="for --ipopt-cost")
+    ap.add_argument("--repeat", type=int, default=3, help="for --ipopt-cost")
+    ap.add_argument("--robustness", action="store_true", help="for --ipopt-cost")
+    ap.add_argument("--arms", default="", help="for --ipopt-cost, e.g. UR5,Panda")
     args = ap.parse_args()
+    if args.ipopt_cost:
+        variants_ = ["default"] + [v for v in args.variants.split(",") if v != "default"]
+        if not args.robustness and set(variants_) & set(ROW_VARIANTS):
+            ap.error("row variants run with --robustness only")
+        if args.arms:
+            arms_cost(args.arms, variants_, args.repeat)
+            return
+        if args.robustness:
+            robustness_cost(variants_, args.repeat)
+            return
+        ipopt_cost(args.cases, variants_, args.repeat)
+        return
     robot = sc.load_robot("elbow")
     for case in args.cases.split(","):
         path_name, limit_name = case.split(":")
