@@ -197,6 +197,10 @@ COST_VARIANTS = {
     },
     "mumps_mem_percent 100": {"ipopt.mumps_mem_percent": 100},
     "linear_system_scaling none": {"ipopt.linear_system_scaling": "none"},
+    "tol 1e-9": {"ipopt.tol": 1e-9},  # the default before the sixth round
+    "tol 1e-8": {"ipopt.tol": 1e-8},
+    "tol 1e-7": {"ipopt.tol": 1e-7},
+    "tol 1e-6": {"ipopt.tol": 1e-6},
 }
 
 

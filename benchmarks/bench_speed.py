@@ -185,8 +185,9 @@ def profile(robot, path, limits, repeat: int) -> None:
         guess = timed("quintic guess", stretch_to_limits, dyn, limits)
         tr = timed("NLP build", Transcription, dyn, 200, limits=limits)
         traj = timed("solve + certificate", tr.solve, limits, guess)
-        functions = sum(v for k, v in tr._stats.items() if k.startswith("t_wall_nlp"))
-        stages.setdefault("of which NLP functions", []).append(functions)
+        # every Ipopt call's (the solve and its back-off re-solves; until the sixth round
+        # this row read the last call's only)
+        stages.setdefault("of which NLP functions", []).append(traj.info.function_seconds)
         timed("dense certificate again", traj.certified)
     it = traj.info.ipopt_iterations
     parts = ", ".join(f"{k} {1e3 * statistics.median(v):.0f}" for k, v in stages.items())

@@ -112,7 +112,7 @@ def test_batch_gives_what_spctom_solve_gives(first_run, tmp_path):
         one = json.loads(report.read_text())
         assert rows[name]["status"] == one["status"], name
         if one["status"] == "success":
-            # the same code on the same machine: equal to Ipopt's tol 1e-9 and far below
+            # the same code on the same machine: equal to round-off and far below
             # any difference between solvers or grids (those are 1e-3 and more)
             assert rows[name]["motion_time"] == pytest.approx(one["motion_time"], rel=1e-9)
 

@@ -13,7 +13,7 @@ import pytest
 import spctom_casadi as sc
 from spctom_casadi.solvers import compiled
 from spctom_casadi.solvers.quintic import stretch_to_limits
-from spctom_casadi.solvers.transcription import Transcription
+from spctom_casadi.solvers.transcription import SAME_OPTIMUM, Transcription
 
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
 
@@ -41,8 +41,8 @@ def test_compiled_nlp_gives_the_virtual_machines_answer(cache, problem):
     tr = Transcription(dyn, 40, limits=limits, compile=True)
     cc = tr.solve(limits, guess)
     assert (vm.info.nlp_code, cc.info.nlp_code) == ("virtual machine", "compiled")
-    # the same expressions in C: only round-off and Ipopt's tol (1e-9) can separate them
-    assert cc.motion_time == pytest.approx(vm.motion_time, rel=1e-8)
+    # the same expressions in C: only round-off, through where Ipopt stops, separates them
+    assert cc.motion_time == pytest.approx(vm.motion_time, rel=SAME_OPTIMUM)
     assert len(list(cache.glob("*.so"))) == 1 and not list(cache.glob(".*.so"))
     # a new NLP of the same problem loads the library ("auto" compiles nothing new)
     again = Transcription(dyn, 40, limits=limits).solve(limits, guess)
@@ -137,13 +137,13 @@ def test_warm_replan_with_the_same_limits_takes_a_handful_of_iterations(problem)
     assert first.info.backoffs == 0  # else the re-plan repeats the back-off too
     again = tr.solve(limits)
     assert again.info.ipopt_iterations <= 5
-    # the same optimum: Ipopt's tol 1e-9 on the scaled problem
-    assert again.motion_time == pytest.approx(first.motion_time, rel=1e-7)
+    # the same optimum, to Ipopt's tol (SAME_OPTIMUM)
+    assert again.motion_time == pytest.approx(first.motion_time, rel=SAME_OPTIMUM)
     # with other jerk limits the warm start reaches the cold start's optimum
     high = limits.scale_jerk(1.2)
     warm = tr.solve(high)
     cold = Transcription(dyn, 200, limits=limits).solve(high, guess)
-    assert warm.motion_time == pytest.approx(cold.motion_time, rel=1e-7)
+    assert warm.motion_time == pytest.approx(cold.motion_time, rel=SAME_OPTIMUM)
 
 
 @needs_cc

@@ -43,8 +43,8 @@ def test_quartic_pieces_match_an_independent_integration(linear_plan):
     integrator from rest, driven only by the plan's pseudo-snap and time grid (not by its
     node values): the pieces are the exact solution, and the NLP's defects hold the nodes on
     it. Tolerances: the integrator's rtol 1e-11 (and atol 1e-12) over 60 intervals, and
-    Ipopt's tol 1e-9 on the defects accumulated over the nodes, are well inside 1e-7 of each
-    quantity's scale."""
+    the defects Ipopt leaves (its tol 1e-7 on the scaled problem; the equality rows end
+    near 1e-12), accumulated over the nodes, are well inside 1e-7 of each quantity's scale."""
     traj = linear_plan
     state0 = [0.0, 0.0, 0.0, traj.sddd[0]]  # from rest; the jerk at t = 0 is free
     t_eval = np.linspace(0.0, traj.motion_time, 2001)
@@ -77,8 +77,9 @@ def test_quartic_pieces_match_an_independent_integration(linear_plan):
 
 def test_the_pieces_join_exactly(linear_plan):
     """Each interval's quartic, evaluated at its end, gives the next node's s, sd, sdd and
-    sddd: the defects are Ipopt's equality rows, converged to tol 1e-9 (relative to the
-    quantity's scale, 1e-8 leaves a factor of 10 for the scaling)."""
+    sddd: the defects are Ipopt's equality rows (tol 1e-7 on the scaled problem; they end
+    at 1e-12 or below on every plan measured, docs/speed.md "Sixth round"), so 1e-8 of the
+    quantity's scale leaves room for the scaling."""
     traj = linear_plan
     ends = traj.node_ends()
     nodes = (traj.s, traj.sd, np.r_[traj.sdd, 0.0], np.r_[traj.sddd, ends[3][-1]])
@@ -106,8 +107,9 @@ def test_order_of_convergence_on_a_closed_form_optimum(control, order):
     """The motion time's gap to T* halves (constant) or quarters (linear) as N doubles.
     N = 40, 80, 160 put the jerk's switches at T/4 and 3T/4 on nodes for both forms, so the
     gap is the representation's alone; measured orders 2.00 / 2.00 and 1.02 / 1.01 (gaps
-    1.4e-3 ... 8.6e-5 and 8.4e-3 ... 2.1e-3), Ipopt's tol 1e-9 far below them: +-0.2 on the
-    order is slack for other machines' round-off, not for another order."""
+    1.4e-3 ... 8.6e-5 and 8.4e-3 ... 2.1e-3), the T error Ipopt's tol leaves (~1e-6
+    relative at most) far below them: +-0.2 on the order is slack for other machines'
+    round-off, not for another order."""
     dyn, limits, T_star = _curved_problem()
     gaps = []
     for N in (40, 80, 160):

@@ -37,7 +37,7 @@ def test_ten_waypoints_5e_4_apart():
     # the PCTOM's O(ds) grid conservatism: 1000 intervals, ~0.1 % (tests/test_pctom.py)
     assert pctom.motion_time == pytest.approx(2 * np.sqrt(D / A), rel=2e-3)
     smooth = retime(wp, velocity=V, acceleration=A, jerk=J)
-    # N = 200 equal steps hold the four jerk quarters exactly; Ipopt's tol 1e-9 and the
+    # N = 200 equal steps hold the four jerk quarters exactly; Ipopt's tol (1e-7) and the
     # back-off margin (<= 0.1 %) leave the time within 2e-3
     assert smooth.motion_time == pytest.approx(4 * (D / (2 * J)) ** (1 / 3), rel=2e-3)
     qd, qdd, _ = _measured(smooth)

@@ -87,7 +87,7 @@ def test_convergence_report(convergence_run):
 
 def test_spctom_time_falls_with_the_scale_towards_the_pctom(convergence_run):
     # Larger jerk limits only enlarge the feasible set on the same grid, so the time cannot
-    # grow with k; 1e-4 relative allows Ipopt (tol 1e-9) a neighbouring local optimum, 100x
+    # grow with k; 1e-4 relative allows Ipopt (tol 1e-7) a neighbouring local optimum, 100x
     # below the ~1e-2 spread between k = 1 and 1000. The PCTOM (torque limits only) is a
     # lower bound on every SPCTOM (docs/method.md#problem); 0.1 % covers the quick run's
     # extrapolated PCTOM (2 T(2000) - T(1000)), which lies within 6e-5 relative of the full

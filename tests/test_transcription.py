@@ -8,7 +8,12 @@ import pytest
 import spctom_casadi as sc
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.solvers.quintic import quintic_trajectory
-from spctom_casadi.solvers.transcription import Transcription, coefficient_function, solve_ipopt
+from spctom_casadi.solvers.transcription import (
+    SAME_OPTIMUM,
+    Transcription,
+    coefficient_function,
+    solve_ipopt,
+)
 
 
 @pytest.fixture(scope="module")
@@ -56,11 +61,11 @@ def test_resolve_with_new_limits_reuses_the_solver(parabolic):
     t_medium = tr.solve(medium, guess).motion_time
     t_high = tr.solve(high, guess).motion_time
     fresh = Transcription(parabolic, 60).solve(high, guess).motion_time
-    # same NLP, same start: only Ipopt's tolerance (1e-9) separates them
-    assert t_high == pytest.approx(fresh, rel=1e-7)
+    # same NLP, same start, a cold solve each: at most Ipopt's tol separates them
+    assert t_high == pytest.approx(fresh, rel=SAME_OPTIMUM)
     assert t_high < t_medium  # looser jerk limits, faster motion
     # a warm re-plan (no guess: from the last solution) reaches the same optimum
-    assert tr.solve(medium).motion_time == pytest.approx(t_medium, rel=1e-6)
+    assert tr.solve(medium).motion_time == pytest.approx(t_medium, rel=SAME_OPTIMUM)
 
 
 def test_answer_does_not_depend_on_the_guess(line):
@@ -70,8 +75,9 @@ def test_answer_does_not_depend_on_the_guess(line):
         for T in (2.0, 5.0)
     ]
     times.append(solve_ipopt(line, limits, intervals=60, guess="pctom").motion_time)
-    # Ipopt converges to 1e-9; distinct local optima would differ by percent, not 1e-6
-    assert max(times) - min(times) <= 1e-6 * min(times)
+    # Ipopt's tol leaves the starts ~1e-6 apart (SAME_OPTIMUM: 1e-5); distinct local optima
+    # would differ by percent
+    assert max(times) - min(times) <= SAME_OPTIMUM * min(times)
 
 
 def test_spline_coefficients_match_the_exact_functions(circular):

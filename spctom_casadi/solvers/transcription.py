@@ -113,6 +113,7 @@ class IpoptInfo(SolverInfo):
     local_margin: float = 0.0  # the largest of those intervals' margins
     ipopt_status: str = ""
     ipopt_iterations: int = 0
+    function_seconds: float = 0.0  # of solve_seconds: the NLP functions, every Ipopt call
     build_seconds: float = 0.0
     mesh: list[tuple[int, float]] = field(default_factory=list)
     guess: str = ""
@@ -128,10 +129,23 @@ class NlpSymbols(NamedTuple):
     g: ca.MX
 
 
+# Ipopt's stopping tolerance on the scaled NLP error (docs/speed.md, "Sixth round"). 1e-7,
+# not 1e-9: the last iterations only polish the multipliers while mu falls to 1e-11; T moves
+# by at most 1.2e-6 relative (near-axis; <= 1e-7 on the elbow, UR5 and Panda plans, the
+# mesh error at N = 200 is 5e-4), the nodes still join to 1e-12, every plan is certified
+# the same; iterations: UR5 81 -> 62, the elbow's warm x1.2 re-plan 30 -> 25, the
+# robustness problems 629 -> 603. (1e-6: T moves by up to 4.5e-6, which blurs the mesh
+# studies' gaps; 1e-8 gains a third as much.)
+IPOPT_TOL = 1e-7
+# How far two solves of one NLP from different starts may end apart in T (relative): the
+# largest measured spread under IPOPT_TOL (1.2e-6), with room for other machines' round-off;
+# distinct local optima differ by percent.
+SAME_OPTIMUM = 1e-5
+
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "print_time": False,
-    "ipopt.tol": 1e-9,
+    "ipopt.tol": IPOPT_TOL,
     "ipopt.max_iter": 3000,
     "ipopt.sb": "yes",
     "ipopt.mu_strategy": "adaptive",
@@ -533,7 +547,7 @@ class Transcription:
         if max_time is not None:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
         lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
-        iterations, warm = 0, guess is None
+        iterations, functions, warm = 0, 0.0, guess is None
         # the intervals' own margins, kept over uniform back-offs. A warm re-plan with the
         # same limits starts from the last solve's (its solution rides them: 1 iteration);
         # any other solve from none, so that its answer is the cold start's
@@ -542,12 +556,14 @@ class Transcription:
         local = self._local[1].copy() if same else np.zeros(self.N)
 
         def solve_once(margin: float, local: np.ndarray) -> Trajectory:
-            nonlocal w0, iterations, warm
+            nonlocal w0, iterations, functions, warm
             p = self.parameters(limits, margin + local)
             sol = self._solve_nlp(w0, p, (lbx, ubx, lbg, ubg), warm)
             stats, warm = self._stats, True  # a back-off re-solve starts warm
             iterations += int(stats["iter_count"])
+            functions += sum(v for k, v in stats.items() if k.startswith("t_wall_nlp"))
             info = self._info(stats, iterations, margin, time.perf_counter() - t0)
+            info.function_seconds = functions
             if not stats["success"]:
                 status = FAIL_STATUS.get(stats["return_status"], Status.NOT_CONVERGED)
                 raise PlanningError(status, f"Ipopt: {stats['return_status']}", info)
