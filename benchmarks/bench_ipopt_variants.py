@@ -52,11 +52,11 @@ import numpy as np
 
 import spctom_casadi as sc
 from spctom_casadi.solvers.compiled import NlpSource
+from spctom_casadi.solvers.intervals import end_rows_function
 from spctom_casadi.solvers.quintic import quintic_trajectory
 from spctom_casadi.solvers.transcription import (
     IPOPT_OPTIONS,
     Transcription,
-    _end_rows_function,
     initial_guess,
 )
 
@@ -276,7 +276,7 @@ class StartTorqueRows(TimedTranscription):
         defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
         scale = ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
         torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque[:r2, :], jerk))
-        end = _end_rows_function(self._K, r3)
+        end = end_rows_function(self._K, r3)
         jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
         return ca.vec(defect), torque, jerk
 

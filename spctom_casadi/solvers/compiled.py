@@ -192,14 +192,18 @@ class NlpSource:
     ``mode``).
 
     ``nlp``: the nlpsol dict (x, p, f, g), or a callable that builds it (called only when no
-    library is cached); ``description`` and ``key_function``: what defines the generated code
-    (see :func:`library_key`). Solvers with different Ipopt options (a cold and a warm-start
-    one) share the library.
+    library is cached); ``functions``: a callable giving nlpsol's derivative options
+    (``jac_g``, ``hess_lag``) of that graph, or None for CasADi's own; ``description`` and
+    ``key_function``: what defines the generated code (see :func:`library_key`). Solvers with
+    different Ipopt options (a cold and a warm-start one) share the library.
     """
 
-    def __init__(self, nlp, description: str, key_function: ca.Function | str, mode) -> None:
+    def __init__(
+        self, nlp, description: str, key_function: ca.Function | str, mode, functions=None
+    ) -> None:
         check_mode(mode)
         self.nlp, self.library, self.key, self._mode = nlp, None, None, mode
+        self.functions = functions
         if mode is not False and not disabled():
             self.key = library_key(description, key_function)
 
@@ -212,7 +216,8 @@ class NlpSource:
             return ca.nlpsol(name, "ipopt", str(self.library), options), COMPILED
         if callable(self.nlp):
             self.nlp = self.nlp()
-        solver = ca.nlpsol(name, "ipopt", self.nlp, options)
+        derivatives = self.functions() if self.functions else {}
+        solver = ca.nlpsol(name, "ipopt", self.nlp, options | derivatives)
         mode, self._mode = self._mode, False  # one compile per NLP
         if mode is False or self.key is None or (mode == "auto" and not seen_before(self.key)):
             return solver, VM

@@ -66,6 +66,7 @@ from spctom_casadi.problem.constraints import (
 )
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.solvers import intervals, nlp_derivatives
 from spctom_casadi.solvers.certify import (
     DENSE_PER_INTERVAL,
     MAX_BACKOFFS,
@@ -75,6 +76,13 @@ from spctom_casadi.solvers.certify import (
     certify_with_backoff,
 )
 from spctom_casadi.solvers.compiled import NlpSource
+from spctom_casadi.solvers.intervals import (
+    STATES,
+    end_rows_function,
+    interval_function,
+    row_matrices,
+)
+from spctom_casadi.solvers.nlp_derivatives import IntervalDerivatives, NlpShape
 from spctom_casadi.trajectory import Trajectory
 
 CONTROLS = ("linear", "constant", "jump")
@@ -93,7 +101,6 @@ LOCAL_GAIN = 1.0
 # between the certificate's 9 points (tests/test_joint_limits.py at 16 points per interval:
 # 1.0020 with the local check at 8), so a plan that passes here passes there with room.
 LOCAL_CHECK_PER_INTERVAL = 4 * DENSE_PER_INTERVAL
-STATES = {"constant": 3, "linear": 4, "jump": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
 FAIL_STATUS = {
     "Infeasible_Problem_Detected": Status.INFEASIBLE,
     "User_Requested_Stop": Status.INTERRUPTED,
@@ -219,19 +226,21 @@ def coefficient_data(dyn: PathDynamics, limits: Limits, knots: int = 2001):
     return grid, flat[:, live], live, (K2.shape[1], K3.shape[1])
 
 
-def spline_function(grid, values, live, rows) -> ca.Function:
-    """s -> (K2, K3) through the cubic B-spline of :func:`coefficient_data`'s values."""
+def coefficient_spline(grid, values) -> ca.Function:
+    """s -> the live coefficients: the cubic B-spline through :func:`coefficient_data`'s
+    values."""
     # the fit through the knots by QR: 2.4x faster to build than the default csparse
     # (15 vs 37 ms for 30 outputs), the same coefficients to round-off (issue 13)
-    spline = ca.interpolant(
-        "K", "bspline", [grid], values.ravel(), {"linear_solver": "qr"}
-    )  # output fastest
-    (r2, r3), s = rows, ca.SX.sym("s")
-    v = ca.SX.zeros(4 * r2 + 6 * r3)
+    return ca.interpolant("K", "bspline", [grid], values.ravel(), {"linear_solver": "qr"})
+
+
+def spline_function(grid, values, live, rows, spline: ca.Function | None = None) -> ca.Function:
+    """s -> (K2, K3) through the cubic B-spline of :func:`coefficient_data`'s values (or the
+    given ``spline`` of them)."""
+    spline = spline or coefficient_spline(grid, values)
+    s = ca.SX.sym("s")
     # the spline is zero outside its grid: clamp s (between-node points may overshoot 1)
-    v[live.tolist()] = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
-    K2s = ca.reshape(v[: 4 * r2], 4, r2).T
-    K3s = ca.reshape(v[4 * r2 :], 6, r3).T
+    K2s, K3s = row_matrices(spline(ca.fmin(ca.fmax(s, 0.0), 1.0)), live, rows)
     return ca.Function("K", [s], [K2s, K3s])
 
 
@@ -239,79 +248,6 @@ def _row_matrices(co, limits: Limits, stack):
     """The row coefficients side by side: (..., r2, 4) and (..., r3, 6)."""
     r2, r3 = second_order(co, limits), third_order(co, limits)
     return stack(*r2.coeffs), stack(*r3.coeffs)
-
-
-def _interval_function(
-    K: ca.Function, r2: int, r3: int, fractions: np.ndarray, control: str = "linear"
-) -> ca.Function:
-    """Defects and normalized row values of one interval (mapped over all N).
-
-    ``control``: "constant", states (s, sd, sdd) and u the pseudo-jerk, whose rows are taken
-    at every fraction including the end (the jerk jumps at the nodes); "linear", states
-    (s, sd, sdd, sddd) and u the pseudo-snap, the jerk continuous, so its end row is the next
-    interval's start row (the last node's is :func:`_end_rows_function`)."""
-    nx = STATES[control]
-    x0, x1 = ca.SX.sym("x0", nx), ca.SX.sym("x1", nx)
-    u, h = ca.SX.sym("u"), ca.SX.sym("h")
-    mid2, rng2, mid3, rng3 = (
-        ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))
-    )
-    second, third = [], []
-    for k, f in enumerate(fractions):
-        x = _advance(x0, u, f * h)
-        v2, v3 = _row_values(K, *x[:3], x[3] if nx == 4 else u)
-        interior = k < len(fractions) - 1  # continuous rows: end = next interval's start
-        if interior:
-            second.append((2 * v2 - mid2) / rng2)
-        if interior or control != "linear":
-            third.append((2 * v3 - mid3) / rng3)
-    defect = ca.vertcat(*_advance(x0, u, h)) - x1
-    if control == "jump":
-        defect = defect[:3]
-    return ca.Function(
-        "interval",
-        [x0, x1, u, h, mid2, rng2, mid3, rng3],
-        [defect, ca.vertcat(*second), ca.vertcat(*third)],
-    )
-
-
-def _end_rows_function(K: ca.Function, r3: int) -> ca.Function:
-    """The third-order rows at the last node of the linear control (x = (s, sd, sdd, sddd))."""
-    x, mid3, rng3 = ca.SX.sym("x", 4), ca.SX.sym("mid3", r3), ca.SX.sym("rng3", r3)
-    v3 = _row_values(K, x[0], x[1], x[2], x[3])[1]
-    return ca.Function("end_rows", [x, mid3, rng3], [(2 * v3 - mid3) / rng3])
-
-
-def _row_values(K: ca.Function, s, sd, sdd, sddd):
-    """The second- and third-order row values at one state (constraints.py's row forms
-    ``P sdd + Q sd^2 + R + S sd`` and ``a sddd + b sd sdd + c sd^3 + d sd + e sdd + f sd^2``,
-    thesis 2.31 and 2.37-2.41)."""
-    K2, K3 = K(s)
-    v2 = K2[:, 0] * sdd + K2[:, 1] * sd**2 + K2[:, 2] + K2[:, 3] * sd
-    v3 = (
-        K3[:, 0] * sddd
-        + K3[:, 1] * sd * sdd
-        + K3[:, 2] * sd**3
-        + K3[:, 3] * sd
-        + K3[:, 4] * sdd
-        + K3[:, 5] * sd**2
-    )
-    return v2, v3
-
-
-def _advance(x, u, tau) -> list:
-    """Exact state of the chain of integrators after time tau with its last derivative u
-    constant (the triple integrator 2.61 for 3 states, the quadruple one for 4): component k
-    is ``sum_m x_m tau^(m-k) / (m-k)! + u tau^(n-k) / (n-k)!`` (m from k to n - 1)."""
-    n = x.numel()
-    coeffs = [x[m] for m in range(n)] + [u]
-    out = []
-    for k in range(n):  # Horner: c_k + tau (c_k+1 + tau / 2 (c_k+2 + ...))
-        value = coeffs[n]
-        for j in range(n - k - 1, -1, -1):
-            value = coeffs[k + j] + tau * value / (j + 1)
-        out.append(value)
-    return out
 
 
 @dataclass
@@ -384,11 +320,12 @@ class Transcription:
         self.kinds = _kinds(self.template)
         self._fractions = fractions
         if coefficients == "spline":
-            data = coefficient_data(dynamics, self.template)
-            self._r, self._coefficients = data[3], functools.partial(spline_function, *data)
+            self._data = data = coefficient_data(dynamics, self.template)
+            self._r = data[3]
+            self._coefficients = lambda: spline_function(*data, spline=self._spline)
             key_code = _data_digest(data, fractions, control)
         else:
-            K = coefficient_function(dynamics, self.template, coefficients)
+            K, self._data = coefficient_function(dynamics, self.template, coefficients), None
             self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
             key_code = self._interval
         self._build(ipopt_options or {}, compile, coefficients, key_code)
@@ -403,10 +340,17 @@ class Transcription:
         self._ng = ((3 + linear + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
         self._options = IPOPT_OPTIONS | options
         description = self._code_description(options, coefficients)
-        self._source = NlpSource(lambda: self._graph[1], description, key_code, compile)
+        self._source = NlpSource(
+            lambda: self._graph[1], description, key_code, compile, lambda: self._graph[2]
+        )
         self.solver, self._cold_code = self._source.solver("spctom", self._options)
         self._warm: tuple[ca.Function, str] | None = None
         self._multipliers: tuple | None = None
+
+    @functools.cached_property
+    def _spline(self) -> ca.Function:
+        """The coefficient spline (built only when the NLP's graph is)."""
+        return coefficient_spline(*self._data[:2])
 
     @functools.cached_property
     def _K(self) -> ca.Function:
@@ -416,7 +360,7 @@ class Transcription:
     @functools.cached_property
     def _interval(self) -> ca.Function:
         r2, r3 = self._r
-        return _interval_function(self._K, r2, r3, self._fractions, self.control)
+        return interval_function(self._K, r2, r3, self._fractions, self.control)
 
     @property
     def symbols(self) -> NlpSymbols:
@@ -430,15 +374,22 @@ class Transcription:
         return ca.Function("g", [w, p], [g])
 
     @functools.cached_property
-    def _graph(self) -> tuple[NlpSymbols, dict]:
-        """The NLP's CasADi graph: its symbols and the nlpsol dict."""
+    def _graph(self) -> tuple[NlpSymbols, dict, dict]:
+        """The NLP's CasADi graph: its symbols, the nlpsol dict, and (spline coefficients)
+        its Jacobian and Hessian assembled interval by interval (:mod:`.nlp_derivatives`;
+        with the exact coefficients CasADi differentiates the graph itself)."""
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", self.parameter_count)
         H, X, U = self.layout.split(w)
         defect, torque, jerk = self.rows(H, X, U, p)
         g = ca.vertcat(defect, ca.vec(H[1:] - H[:-1]), torque, jerk)
         assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
-        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+        functions = {}
+        if self._data is not None:
+            shape = NlpShape(self.N, self.control, self._fractions, self._r, self._data[2])
+            derivatives = IntervalDerivatives(shape, self._spline)
+            functions = derivatives.functions(w, p, g, H, X, U, *self._row_parameters(p))
+        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}, functions
 
     @property
     def parameter_count(self) -> int:
@@ -449,17 +400,22 @@ class Transcription:
     def rows(self, H, X, U, p) -> tuple[ca.MX, ca.MX, ca.MX]:
         """The defects, normalized torque rows and jerk rows of steps H, states X, controls U
         with the parameters p (:meth:`parameters`), each a column, backed off per interval."""
+        N, r3 = self.N, self._r[1]
+        prm, scale = self._row_parameters(p)
+        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
+        torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque, jerk))
+        if self.control == "linear":  # the jerk at the last node (the others: a start row)
+            end = end_rows_function(self._K, r3)
+            jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
+        return ca.vec(defect), torque, jerk
+
+    def _row_parameters(self, p) -> tuple[list, ca.MX]:
+        """The rows' mid-sums and ranges repeated for every interval, and each interval's
+        back-off scale: |normalized value| <= 1 - margin_k, i.e. value / (1 - margin_k)."""
         N, (r2, r3) = self.N, self._r
         cuts = np.cumsum([0, r2, r2, r3, r3])
         prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
-        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
-        # the back-off: |normalized value| <= 1 - margin_k on interval k
-        scale = ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
-        torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque, jerk))
-        if self.control == "linear":  # the jerk at the last node (the others: a start row)
-            end = _end_rows_function(self._K, r3)
-            jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
-        return ca.vec(defect), torque, jerk
+        return prm, ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
 
     def _code_description(self, options: dict, coefficients: str) -> str:
         """What defines the generated C besides the interval Function: the grid, the
@@ -670,9 +626,13 @@ def _data_digest(data, fractions: np.ndarray, control: str) -> str:
 
 @functools.cache
 def _source_hash() -> str:
-    """A hash of this module's source: the code that assembles the NLP (a conservative key
-    part: any edit here recompiles)."""
-    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:12]
+    """A hash of the source of the code that assembles the NLP: this module, the interval
+    expressions and the derivative assembly (a conservative key part: any edit there
+    recompiles)."""
+    digest = hashlib.sha256()
+    for module in (__file__, intervals.__file__, nlp_derivatives.__file__):
+        digest.update(Path(module).read_bytes())
+    return digest.hexdigest()[:12]
 
 
 def _check_limits(limits: Limits, n: int) -> None:

@@ -1,0 +1,240 @@
+"""The transcription NLP's constraint Jacobian and Hessian of the Lagrangian, assembled
+interval by interval (issue 13, sixth round).
+
+CasADi's own derivatives of the mapped NLP graph differentiate through the coefficient
+spline's call nodes once per colour of the sparse Jacobian and Hessian: on the elbow default
+about 1.0 of the Hessian's 1.7 ms per Ipopt iteration went to repeated spline derivative
+evaluations. Here every s at which an interval reads coefficients gets one spline evaluation
+with its first and second s-derivatives (:func:`spline_taylor_function`), and each interval's
+rows are differentiated in SX with the coefficients replaced by their second-order Taylor
+expansion about that s (:func:`taylor_coefficients`). At the point of evaluation the
+expansion has the spline's value, slope and curvature, so the Jacobian and the Hessian are
+the exact ones of the NLP (tests/test_nlp_derivatives.py compares them with CasADi's), only
+cheaper.
+
+The blocks do not overlap: an interval's rows are its own, and its Lagrangian is nonlinear
+only in its start node, its control and its step (the next node enters its defect
+linearly), so both global matrices are permutations of the blocks' nonzeros.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from spctom_casadi.solvers.intervals import (
+    STATES,
+    advance,
+    end_rows,
+    interval_rows,
+    row_fractions,
+    row_matrices,
+)
+
+
+def spline_taylor_function(spline: ca.Function, n_live: int) -> ca.Function:
+    """s -> (3 n_live): the live coefficients' spline values, first and second s-derivatives
+    at s (clamped to [0, 1] as in the NLP: outside, the slope and curvature are zero)."""
+    s = ca.SX.sym("s")
+    v = spline(ca.fmin(ca.fmax(s, 0.0), 1.0))
+    d1 = ca.jacobian(v, s)
+    return ca.Function("K_taylor", [s], [ca.vertcat(v, d1, ca.jacobian(d1, s))])
+
+
+def taylor_coefficients(kd, s_bar, s, live, rows) -> tuple:
+    """(K2, K3) at s from their values, slopes and curvatures ``kd`` (3 n_live) at s_bar."""
+    n = kd.numel() // 3
+    d = s - s_bar
+    return row_matrices(kd[:n] + kd[n : 2 * n] * d + 0.5 * kd[2 * n :] * d**2, live, rows)
+
+
+@dataclass
+class NlpShape:
+    """Where things sit in the NLP of :class:`.transcription.Transcription`: N intervals,
+    the control's form, the interval fractions, the row counts and the live coefficients."""
+
+    N: int
+    control: str
+    fractions: np.ndarray
+    rows: tuple[int, int]  # (r2, r3)
+    live: np.ndarray
+
+    @property
+    def nx(self) -> int:
+        return STATES[self.control]
+
+    @property
+    def defects(self) -> int:  # per interval
+        return 3 if self.control == "jump" else self.nx
+
+    @property
+    def points(self) -> np.ndarray:  # fractions with coefficient reads
+        return row_fractions(self.fractions, self.control)
+
+
+class IntervalDerivatives:
+    """``jac_g`` and ``hess_lag`` Functions for nlpsol (named as Ipopt's own, so that the
+    compiled library exports them under the names nlpsol loads)."""
+
+    def __init__(self, shape: NlpShape, spline: ca.Function) -> None:
+        self.shape = shape
+        self.kd = spline_taylor_function(spline, shape.live.size)
+        self._build_interval()
+        if shape.control == "linear":
+            self._build_end()
+
+    def _symbols(self):
+        sh = self.shape
+        r2, r3 = sh.rows
+        x0, x1 = ca.SX.sym("x0", sh.nx), ca.SX.sym("x1", sh.nx)
+        u, h, scale = ca.SX.sym("u"), ca.SX.sym("h"), ca.SX.sym("scale")
+        prm = [ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))]
+        kd = ca.SX.sym("kd", 3 * sh.live.size, sh.points.size)
+        s_bar = ca.SX.sym("s_bar", sh.points.size)
+        return x0, x1, u, h, prm, scale, kd, s_bar
+
+    def _build_interval(self) -> None:
+        sh = self.shape
+        x0, x1, u, h, prm, scale, kd, s_bar = self._symbols()
+
+        def coefficients(k, s):
+            return taylor_coefficients(kd[:, k], s_bar[k], s, sh.live, sh.rows)
+
+        defect, second, third = interval_rows(
+            coefficients, x0, x1, u, h, prm, sh.fractions, sh.control
+        )
+        g = ca.vertcat(defect, scale * second, scale * third)
+        lam = [ca.SX.sym(n, e.numel()) for n, e in (("ld", defect), ("l2", second), ("l3", third))]
+        lagrangian = ca.dot(lam[0], defect) + scale * (
+            ca.dot(lam[1], second) + ca.dot(lam[2], third)
+        )
+        z = ca.vertcat(x0, u, h)  # the next node x1 enters linearly (its defect)
+        args = [x0, x1, u, h, *prm, scale, kd, s_bar]
+        self.n2, self.n3 = second.numel(), third.numel()
+        self.jac = ca.Function("interval_jac", args, [ca.jacobian(g, ca.vertcat(x0, x1, u, h))])
+        self.hess = ca.Function("interval_hess", [*args, *lam], [ca.hessian(lagrangian, z)[0]])
+        points = [advance(x0, u, f * h)[0] for f in sh.points]
+        self.s_at = ca.Function("s_at", [x0, u, h], [ca.vertcat(*points)])
+
+    def _build_end(self) -> None:
+        """The linear form's rows at the last node, on x = (s, sd, sdd, sddd) alone."""
+        sh = self.shape
+        r3 = sh.rows[1]
+        x, mid3, rng3 = ca.SX.sym("x", 4), ca.SX.sym("mid3", r3), ca.SX.sym("rng3", r3)
+        kd, s_bar = ca.SX.sym("kd", 3 * sh.live.size), ca.SX.sym("s_bar")
+        scale, lam = ca.SX.sym("scale"), ca.SX.sym("l", r3)
+        coefficients = taylor_coefficients(kd, s_bar, x[0], sh.live, sh.rows)
+        rows = scale * end_rows(coefficients, x, mid3, rng3)
+        args = [x, mid3, rng3, scale, kd, s_bar]
+        self.end_jac = ca.Function("end_jac", args, [ca.jacobian(rows, x)])
+        self.end_hess = ca.Function("end_hess", [*args, lam], [ca.hessian(ca.dot(lam, rows), x)[0]])
+
+    def functions(self, w, p, g, steps, states, controls, prm, scale) -> dict:
+        """nlpsol's ``jac_g`` and ``hess_lag`` for the NLP with decision vector ``w``
+        (steps, states and controls its parts), parameters ``p`` (the rows' ``prm`` and
+        the intervals' ``scale`` 1 / (1 - margin) taken from them) and constraints ``g``."""
+        sh = self.shape
+        N, P = sh.N, sh.points.size
+        x0, x1 = states[:, :-1], states[:, 1:]
+        s_at = self.s_at.map(N)(x0, controls, steps)  # P x N
+        kd = self.kd.map(N * P)(ca.reshape(s_at, 1, N * P))
+        common = [x0, x1, controls, steps, *prm, scale, kd, s_at]
+        lam_g, lam_f = ca.MX.sym("lam_g", g.numel()), ca.MX.sym("lam_f")
+        jac_nz = [_nonzeros(self.jac.map(N)(*common)), ca.DM(np.tile([-1.0, 1.0], N - 1))]
+        hess_nz = [_nonzeros(self.hess.map(N)(*common, *self._interval_multipliers(lam_g)))]
+        if sh.control == "linear":
+            end = [states[:, -1], prm[2][:, 0], prm[3][:, 0], scale[-1]]
+            end += [self.kd(states[0, -1]), states[0, -1]]
+            jac_nz.append(_nonzeros(self.end_jac(*end)))
+            hess_nz.append(_nonzeros(self.end_hess(*end, lam_g[-sh.rows[1] :])))
+        nw = w.numel()
+        jac = _assemble(g.numel(), nw, self._jacobian_triplets(), ca.vertcat(*jac_nz))
+        rows, cols, keep = self._hessian_triplets()
+        hess = _assemble(nw, nw, (rows, cols), ca.vertcat(*hess_nz)[keep.tolist()])
+        return {
+            "jac_g": ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function(
+                "nlp_hess_l",
+                [w, p, lam_f, lam_g],
+                [hess],
+                ["x", "p", "lam_f", "lam_g"],
+                ["triu_hess_gamma_x_x"],  # the names nlpsol looks up in a library
+            ),
+        }
+
+    def _offsets(self) -> tuple[int, int, int]:
+        """Where the torque, jerk and last-node rows start in g."""
+        N = self.shape.N
+        torque = self.shape.defects * N + N - 1
+        return torque, torque + self.n2 * N, torque + (self.n2 + self.n3) * N
+
+    def _interval_multipliers(self, lam_g):
+        N, nd = self.shape.N, self.shape.defects
+        t, j, e = self._offsets()
+        return (
+            ca.reshape(lam_g[: nd * N], nd, N),
+            ca.reshape(lam_g[t:j], self.n2, N),
+            ca.reshape(lam_g[j:e], self.n3, N),
+        )
+
+    def _columns(self, k: np.ndarray, local: np.ndarray, with_next: bool) -> np.ndarray:
+        """Global columns of interval k's local variables: (x0, x1, u, h) or (x0, u, h)."""
+        N, nx = self.shape.N, self.shape.nx
+        table = [N + k * nx + c for c in range(nx)]
+        if with_next:
+            table += [N + (k + 1) * nx + c for c in range(nx)]
+        table += [N + nx * (N + 1) + k, k]  # the control, the step
+        return np.choose(local, table)
+
+    def _jacobian_triplets(self) -> tuple[np.ndarray, np.ndarray]:
+        sh, (t, j, e) = self.shape, self._offsets()
+        N, nd = sh.N, sh.defects
+        r, c = (np.asarray(v) for v in self.jac.sparsity_out(0).get_triplet())
+        k = np.repeat(np.arange(N), r.size)
+        r, c = np.tile(r, N), np.tile(c, N)
+        rows = np.select(
+            [r < nd, r < nd + self.n2],
+            [k * nd + r, t + k * self.n2 + r - nd],
+            j + k * self.n3 + r - nd - self.n2,
+        )
+        steps = np.arange(N - 1)
+        rows = [rows, np.repeat(nd * N + steps, 2)]  # h_{k+1} - h_k: -1 at h_k, +1 at h_{k+1}
+        cols = [self._columns(k, c, True), np.column_stack([steps, steps + 1]).ravel()]
+        if sh.control == "linear":
+            r, c = (np.asarray(v) for v in self.end_jac.sparsity_out(0).get_triplet())
+            rows.append(e + r)
+            cols.append(N + N * sh.nx + c)
+        return np.concatenate(rows), np.concatenate(cols)
+
+    def _hessian_triplets(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The upper triangle's (row, col) and which of the blocks' nonzeros they are."""
+        sh = self.shape
+        N = sh.N
+        r, c = (np.asarray(v) for v in self.hess.sparsity_out(0).get_triplet())
+        k = np.repeat(np.arange(N), r.size)
+        rows = [self._columns(k, np.tile(r, N), False)]
+        cols = [self._columns(k, np.tile(c, N), False)]
+        if sh.control == "linear":
+            r, c = (np.asarray(v) for v in self.end_hess.sparsity_out(0).get_triplet())
+            rows.append(N + N * sh.nx + r)
+            cols.append(N + N * sh.nx + c)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        keep = np.flatnonzero(rows <= cols)
+        return rows[keep], cols[keep], keep
+
+
+def _nonzeros(matrix: ca.MX) -> ca.MX:
+    """The nonzeros of a sparse matrix as a column (in CasADi's column-major order)."""
+    return ca.vec(matrix.nz[:])
+
+
+def _assemble(nrow: int, ncol: int, triplets, nonzeros: ca.MX) -> ca.MX:
+    """The sparse matrix whose nonzeros, listed in ``triplets`` order, are ``nonzeros``."""
+    rows, cols = triplets
+    order = np.lexsort((rows, cols))  # column-major, as CasADi stores them
+    if np.unique(np.column_stack([rows, cols]), axis=0).shape[0] != rows.size:
+        raise AssertionError("overlapping derivative blocks")  # the layout changed
+    pattern = ca.Sparsity.triplet(nrow, ncol, rows[order].tolist(), cols[order].tolist())
+    return ca.MX(pattern, nonzeros[order.tolist()])
