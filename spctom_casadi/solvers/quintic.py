@@ -36,7 +36,7 @@ import numpy as np
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem import constraints
 from spctom_casadi.problem.dynamics import PathDynamics
-from spctom_casadi.problem.limits import Limits, limit_ratio
+from spctom_casadi.problem.limits import Limits
 from spctom_casadi.solvers.certify import TOLERANCE, SolverInfo, check_motion_time
 from spctom_casadi.trajectory import Trajectory
 
@@ -153,15 +153,44 @@ def solve_quintic(
     return traj  # status LIMITS_VIOLATED, set by certified()
 
 
-def _worst_ratio(r2, r3, ds, dds, ddds, duration: float) -> float:
-    """Worst ratio over every limit row (``r2``, ``r3``: the rows on the samples) of the
-    exact quintic of duration t_q."""
-    sd, sdd, sddd = ds / duration, dds / duration**2, ddds / duration**3
-    worst = limit_ratio(constraints.second_order_values(r2, sd, sdd), r2.lo, r2.hi).max()
+def _ratio_polynomials(r2, r3, ds, dds, ddds) -> list[np.ndarray]:
+    """Every row's normalized value ``(2 v - (hi + lo)) / (hi - lo)`` on the samples as a
+    polynomial in y = 1 / t_q (sd = ds y, sdd = dds y^2, sddd = ddds y^3), highest power
+    first, samples and rows flattened: the bisection evaluates it with a Horner step per
+    power (a fifth of the cost of forming the rows at every t_q)."""
+    polys = []
+    ds2, ds3 = (ds**2)[:, None], (ds**3)[:, None]
+    ds1, dd1, ddd1 = ds[:, None], dds[:, None], ddds[:, None]
+    if r2.names:
+        P, Q, R, S = r2.coeffs
+        polys.append(_normalized(r2, [P * dd1 + Q * ds2, S * ds1, R]))
     if r3.names:
-        v3 = constraints.third_order_values(r3, sd, sdd, sddd)
-        worst = max(worst, limit_ratio(v3, r3.lo, r3.hi).max())
-    return float(worst)
+        a, b, c, d, e, f = r3.coeffs
+        polys.append(
+            _normalized(
+                r3, [a * ddd1 + b * ds1 * dd1 + c * ds3, e * dd1 + f * ds2, d * ds1, 0.0 * d]
+            )
+        )
+    return polys
+
+
+def _normalized(rows, coeffs: list) -> np.ndarray:
+    """(powers, samples x rows) of ``(2 v - (hi + lo)) / (hi - lo)``, v = sum coeffs y^k."""
+    width = rows.hi - rows.lo
+    out = np.stack([np.broadcast_to(2 * c / width, coeffs[0].shape) for c in coeffs])
+    out[-1] -= (rows.hi + rows.lo) / width
+    return out.reshape(len(coeffs), -1)
+
+
+def _worst_ratio(polys: list[np.ndarray], duration: float) -> float:
+    """Worst ratio over every limit row of the exact quintic of duration t_q."""
+    y, worst = 1.0 / duration, 0.0
+    for poly in polys:
+        value = poly[0]
+        for c in poly[1:]:
+            value = value * y + c
+        worst = max(worst, float(np.max(np.abs(value))))
+    return worst
 
 
 def stretch_to_limits(
@@ -187,11 +216,12 @@ def stretch_to_limits(
     u = np.linspace(0.0, 1.0, samples)
     s, ds, dds, ddds = quintic_profile(u)
     co = dynamics.evaluate(s)
-    # the rows do not depend on t_q: built once (half of the bisection's time otherwise)
+    # the rows do not depend on t_q: their polynomials in 1 / t_q are built once
     r2, r3 = constraints.second_order(co, limits), constraints.third_order(co, limits)
+    polys = _ratio_polynomials(r2, r3, ds, dds, ddds)
 
     def feasible(tq: float) -> bool:
-        return _worst_ratio(r2, r3, ds, dds, ddds, tq) <= 1.0
+        return _worst_ratio(polys, tq) <= 1.0
 
     lo, hi = _bracket(feasible)
     while hi - lo > rtol * hi:
