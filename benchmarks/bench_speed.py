@@ -6,10 +6,12 @@ with toppra (and pinocchio's ``rnea`` for the URDF arms) measured in the same ru
         [--arms UR5,Panda] [--arm-forms linear,constant]
 
 The machine is noisy (2 cores shared): read the ratios to toppra of one run, and the medians
-over ``--repeat`` runs, not absolute times across runs. Compiled code
-(spctom_casadi.solvers.compiled) is built once before the timed runs (``compile=True`` in a
-warm-up), so the figures are those of a user whose cache holds the libraries; the elbow row
-is also given on the CasADi virtual machine (``SPCTOM_NO_COMPILE=1``'s figure).
+over ``--repeat`` runs, not absolute times across runs. Each smooth and PCTOM row times our
+plan and toppra in turn (:func:`paired`), so that both medians come from the same moments.
+Compiled code (spctom_casadi.solvers.compiled) is built once before the timed runs
+(``compile=True`` in a warm-up), so the figures are those of a user whose cache holds the
+libraries; the elbow row is also given on the CasADi virtual machine (``SPCTOM_NO_COMPILE=1``'s
+figure).
 
 Cases: the elbow on the parabolic path with medium limits (the `spctom solve` default);
 example-robot-data's UR5 (tip ``tool0``) and Panda (7 arm joints, tip ``panda_hand_tcp``) on
@@ -96,6 +98,19 @@ def median(fn, repeat: int, setup=None) -> tuple[float, object]:
     return statistics.median(times), out
 
 
+def paired(fn, peer, repeat: int, setup=None) -> tuple[float, float, object]:
+    """Median wall times of ``fn()`` and ``peer()`` called in turn, ``repeat`` times each
+    (``setup()`` untimed before each ``fn``): on a noisy machine the ratio of the two is
+    only meaningful when they share the same moments (sixth round: toppra alone once took
+    35 ms instead of 15 in a run where our own rows ran at their usual speed)."""
+    ours, theirs, out = [], [], None
+    for _ in range(repeat):
+        t, out = median(fn, 1, setup)
+        ours.append(t)
+        theirs.append(median(peer, 1)[0])
+    return statistics.median(ours), statistics.median(theirs), out
+
+
 def row(case: str, new: str, toppra: str = "") -> None:
     ROWS.append((case, BASELINE.get(case, ""), new, toppra))
     print(f"  {case}: {new} | {toppra}", flush=True)
@@ -129,8 +144,9 @@ def elbow(args) -> None:
     torque = sc.load_limits("elbow").torque_only()
     dyn = sc.PathDynamics(robot, path)
     co = dyn.evaluate(np.linspace(0.0, 1.0, 1001))
-    t_top, T_top = median(toppra_solver(co, torque, True), args.repeat)
-    plans = {form: smooth_row(robot, path, limits, form, t_top, args) for form in FORMS}
+    top = toppra_solver(co, torque, True)
+    T_top = top()
+    plans = {form: smooth_row(robot, path, limits, form, top, args) for form in FORMS}
     profile(robot, path, limits, args.repeat)
     if args.mesh:
         mesh(dyn, limits, plans)
@@ -144,19 +160,20 @@ def elbow(args) -> None:
         )
     for form in FORMS:
         warm(dyn, limits, form, args)
-    pctom_row("elbow PCTOM", dyn, torque, t_top, T_top, args.repeat)
+    pctom_row("elbow PCTOM", dyn, torque, top, T_top, args.repeat)
 
 
-def smooth_row(robot, path, limits, form: str, t_top: float, args):
+def smooth_row(robot, path, limits, form: str, top, args):
     """`spctom solve`'s plan (PathDynamics, guess, NLP, solve, certificate) with the
-    pseudo-jerk ``form``, compiled and on the virtual machine, against toppra's ``t_top``."""
+    pseudo-jerk ``form``, compiled and on the virtual machine, against toppra (``top``),
+    timed in turn with the compiled plan."""
 
     def default(code):
         dyn = sc.PathDynamics(robot, path, compile=code)
         return solve_ipopt(dyn, limits, compile=code, control=form)
 
     default(True)  # warm-up: compiles into the user cache if it is not there
-    t_cc, traj = median(lambda: default("auto"), args.repeat)
+    t_cc, t_top, traj = paired(lambda: default("auto"), top, args.repeat)
     t_vm, _ = median(lambda: default(False), max(1, args.repeat // 2))
     info = traj.info
     row(
@@ -241,10 +258,11 @@ def warm(dyn, limits, form: str, args) -> None:
     )
 
 
-def pctom_row(case, dyn, limits, t_top, T_top, repeat, n_grid: int = 1000) -> None:
+def pctom_row(case, dyn, limits, top, T_top, repeat, n_grid: int = 1000) -> None:
     run = lambda: solve_pctom(dyn, limits, intervals=n_grid)  # noqa: E731
-    t_first, traj = median(run, repeat, setup=dyn._memo.clear)  # coefficients evaluated
-    t_again, _ = median(run, repeat)  # the same path again: coefficients remembered
+    # first call: coefficients evaluated; again: the same path, coefficients remembered
+    t_first, t_top, traj = paired(run, top, repeat, setup=dyn._memo.clear)
+    t_again, _ = median(run, repeat)
     dT = traj.motion_time / T_top - 1
     row(
         case,
@@ -343,7 +361,7 @@ def arm(name: str, root: FsPath, args) -> None:
     for form in args.arm_forms.split(","):
         solve_ipopt(dyn, smooth, compile=True, control=form)  # warm-up: the compiled NLP
         plan = functools.partial(solve_ipopt, dyn, smooth, control=form)
-        t_sm, traj = median(plan, args.arm_repeat)
+        t_sm, t_top, traj = paired(plan, run, args.arm_repeat)
         info = traj.info
         row(
             f"{name} smooth",
@@ -352,7 +370,7 @@ def arm(name: str, root: FsPath, args) -> None:
             f"T = {traj.motion_time:.5f} s",
             f"toppra+rnea {1e3 * t_top:.1f} ms: {t_sm / t_top:.0f}x",
         )
-    pctom_row(f"{name} PCTOM", dyn, torque, t_top, T_top, args.repeat)
+    pctom_row(f"{name} PCTOM", dyn, torque, run, T_top, args.repeat)
 
 
 def ftm(args) -> None:
