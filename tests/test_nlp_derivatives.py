@@ -35,7 +35,7 @@ def _problems(arm_dynamics):
 def _both(dyn, limits, control):
     """(CasADi's, ours) jac_g and hess_lag of one NLP, N = 12, on the virtual machine."""
     tr = Transcription(dyn, 12, limits=limits, compile=False, control=control)
-    _, nlp, ours = tr._graph
+    nlp, ours = tr._graph[1], tr._derivatives
     theirs = ca.nlpsol("reference", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0})
     reference = {
         k: theirs.get_function(f) for k, f in (("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l"))

@@ -341,7 +341,7 @@ class Transcription:
         self._options = IPOPT_OPTIONS | options
         description = self._code_description(options, coefficients)
         self._source = NlpSource(
-            lambda: self._graph[1], description, key_code, compile, lambda: self._graph[2]
+            lambda: self._graph[1], description, key_code, compile, lambda: self._derivatives
         )
         self.solver, self._cold_code = self._source.solver("spctom", self._options)
         self._warm: tuple[ca.Function, str] | None = None
@@ -374,22 +374,28 @@ class Transcription:
         return ca.Function("g", [w, p], [g])
 
     @functools.cached_property
-    def _graph(self) -> tuple[NlpSymbols, dict, dict]:
-        """The NLP's CasADi graph: its symbols, the nlpsol dict, and (spline coefficients)
-        its Jacobian and Hessian assembled interval by interval (:mod:`.nlp_derivatives`;
-        with the exact coefficients CasADi differentiates the graph itself)."""
+    def _graph(self) -> tuple[NlpSymbols, dict]:
+        """The NLP's CasADi graph: its symbols and the nlpsol dict."""
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", self.parameter_count)
         H, X, U = self.layout.split(w)
         defect, torque, jerk = self.rows(H, X, U, p)
         g = ca.vertcat(defect, ca.vec(H[1:] - H[:-1]), torque, jerk)
         assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
-        functions = {}
-        if self._data is not None:
-            shape = NlpShape(self.N, self.control, self._fractions, self._r, self._data[2])
-            derivatives = IntervalDerivatives(shape, self._spline)
-            functions = derivatives.functions(w, p, g, H, X, U, *self._row_parameters(p))
-        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}, functions
+        return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+
+    @functools.cached_property
+    def _derivatives(self) -> dict:
+        """nlpsol's ``jac_g`` and ``hess_lag`` of the graph, assembled interval by interval
+        (:mod:`.nlp_derivatives`) with the spline coefficients; with the exact ones, none
+        (CasADi differentiates the graph itself)."""
+        if self._data is None:
+            return {}
+        w, p, g = self.symbols
+        shape = NlpShape(self.N, self.control, self._fractions, self._r, self._data[2])
+        H, X, U = self.layout.split(w)
+        prm, scale = self._row_parameters(p)
+        return IntervalDerivatives(shape, self._spline).functions(w, p, g, H, X, U, prm, scale)
 
     @property
     def parameter_count(self) -> int:
