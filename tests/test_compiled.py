@@ -6,12 +6,13 @@ import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
 
 import spctom_casadi as sc
-from spctom_casadi.solvers import compiled
+from spctom_casadi.solvers import compiled, intervals, nlp_derivatives, transcription
 from spctom_casadi.solvers.quintic import stretch_to_limits
 from spctom_casadi.solvers.transcription import SAME_OPTIMUM, Transcription
 
@@ -120,6 +121,25 @@ def test_the_nlp_key_follows_the_pseudo_jerks_form(cache, problem):
     }
     assert None not in keys.values() and keys["linear"] != keys["constant"]
     assert Transcription(dyn, 20, limits=limits)._source.key == keys["linear"]  # the default
+
+
+@pytest.mark.parametrize("module", [transcription, intervals, nlp_derivatives])
+def test_the_nlp_key_follows_every_module_that_writes_the_nlp(cache, problem, monkeypatch, module):
+    # The generated C comes from the transcription, its interval expressions and its
+    # derivative assembly: an edit to any of them must give a new library (a stale one, with
+    # the derivative Functions of the old code, once failed to load under new names).
+    _, _, dyn, limits, _ = problem
+    before = Transcription(dyn, 20, limits=limits)._source.key
+    source = FsPath(module.__file__).read_bytes()
+    real = FsPath.read_bytes
+    edited = lambda self: source + b"# edit" if self == FsPath(module.__file__) else real(self)  # noqa: E731
+    monkeypatch.setattr(FsPath, "read_bytes", edited)
+    transcription._source_hash.cache_clear()
+    try:
+        assert Transcription(dyn, 20, limits=limits)._source.key != before
+    finally:
+        monkeypatch.undo()
+        transcription._source_hash.cache_clear()
 
 
 def test_bad_mode_is_refused(problem):
