@@ -141,6 +141,7 @@ class IntervalDerivatives:
         s_at = self.s_at.map(N)(x0, controls, steps)  # P x N
         kd = self.kd.map(N * P)(ca.reshape(s_at, 1, N * P))
         common = [x0, x1, controls, steps, *prm, scale, kd, s_at]
+        # lam_f has no term: the objective, the sum of the steps, is linear
         lam_g, lam_f = ca.MX.sym("lam_g", g.numel()), ca.MX.sym("lam_f")
         jac_nz = [_nonzeros(self.jac.map(N)(*common)), ca.DM(np.tile([-1.0, 1.0], N - 1))]
         hess_nz = [_nonzeros(self.hess.map(N)(*common, *self._interval_multipliers(lam_g)))]
