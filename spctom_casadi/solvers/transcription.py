@@ -31,7 +31,9 @@ through the exact coefficient Function of :class:`PathDynamics`, at the start of
 interval and at ``check_points`` interior points; the jerk also at each interval's end where
 it may jump there (constant, jump), else at the last node. Each constraint is normalized,
 ``(2 v - (hi + lo)) / (hi - lo)`` in [-1 + m_k, 1 - m_k] on interval k, with the ranges and
-margins m_k as NLP *parameters*: a solve with other limits reuses the built solver.
+margins m_k as NLP *parameters*: a solve with other limits reuses the built solver. The
+interval expressions are :mod:`.intervals`'; with the spline coefficients (the default) the
+NLP's Jacobian and Hessian are assembled interval by interval (:mod:`.nlp_derivatives`).
 
 Between-node safety (decision): interior check points (default 1, the midpoint), then the
 dense check of the returned Trajectory, interval by interval. Where intervals break a limit
