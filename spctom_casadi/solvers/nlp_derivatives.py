@@ -53,13 +53,18 @@ def taylor_coefficients(kd, s_bar, s, live, rows) -> tuple:
 @dataclass
 class NlpShape:
     """Where things sit in the NLP of :class:`.transcription.Transcription`: N intervals,
-    the control's form, the interval fractions, the row counts and the live coefficients."""
+    the control's form, the interval fractions, the row counts, the live coefficients, the
+    decision vector's indices of the steps (N,), states (nx, N + 1) and controls (N,) as
+    the transcription's layout places them, and the first limit row of g (after the
+    defects and the steps' equality rows)."""
 
     N: int
     control: str
     fractions: np.ndarray
     rows: tuple[int, int]  # (r2, r3)
     live: np.ndarray
+    columns: tuple[np.ndarray, np.ndarray, np.ndarray]
+    first_limit_row: int
 
     @property
     def nx(self) -> int:
@@ -167,8 +172,7 @@ class IntervalDerivatives:
 
     def _offsets(self) -> tuple[int, int, int]:
         """Where the torque, jerk and last-node rows start in g."""
-        N = self.shape.N
-        torque = self.shape.defects * N + N - 1
+        N, torque = self.shape.N, self.shape.first_limit_row
         return torque, torque + self.n2 * N, torque + (self.n2 + self.n3) * N
 
     def _interval_multipliers(self, lam_g):
@@ -182,11 +186,11 @@ class IntervalDerivatives:
 
     def _columns(self, k: np.ndarray, local: np.ndarray, with_next: bool) -> np.ndarray:
         """Global columns of interval k's local variables: (x0, x1, u, h) or (x0, u, h)."""
-        N, nx = self.shape.N, self.shape.nx
-        table = [N + k * nx + c for c in range(nx)]
+        steps, states, controls = self.shape.columns
+        table = [states[c, k] for c in range(self.shape.nx)]
         if with_next:
-            table += [N + (k + 1) * nx + c for c in range(nx)]
-        table += [N + nx * (N + 1) + k, k]  # the control, the step
+            table += [states[c, k + 1] for c in range(self.shape.nx)]
+        table += [controls[k], steps[k]]
         return np.choose(local, table)
 
     def _jacobian_triplets(self) -> tuple[np.ndarray, np.ndarray]:
@@ -200,13 +204,14 @@ class IntervalDerivatives:
             [k * nd + r, t + k * self.n2 + r - nd],
             j + k * self.n3 + r - nd - self.n2,
         )
-        steps = np.arange(N - 1)
-        rows = [rows, np.repeat(nd * N + steps, 2)]  # h_{k+1} - h_k: -1 at h_k, +1 at h_{k+1}
-        cols = [self._columns(k, c, True), np.column_stack([steps, steps + 1]).ravel()]
+        steps, states, _ = sh.columns
+        pairs = np.arange(N - 1)  # h_{k+1} - h_k: -1 at h_k, +1 at h_{k+1}
+        rows = [rows, np.repeat(nd * N + pairs, 2)]
+        cols = [self._columns(k, c, True), np.column_stack([steps[:-1], steps[1:]]).ravel()]
         if sh.control == "linear":
             r, c = (np.asarray(v) for v in self.end_jac.sparsity_out(0).get_triplet())
             rows.append(e + r)
-            cols.append(N + N * sh.nx + c)
+            cols.append(states[c, -1])
         return np.concatenate(rows), np.concatenate(cols)
 
     def _hessian_triplets(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -219,8 +224,9 @@ class IntervalDerivatives:
         cols = [self._columns(k, np.tile(c, N), False)]
         if sh.control == "linear":
             r, c = (np.asarray(v) for v in self.end_hess.sparsity_out(0).get_triplet())
-            rows.append(N + N * sh.nx + r)
-            cols.append(N + N * sh.nx + c)
+            last = sh.columns[1][:, -1]
+            rows.append(last[r])
+            cols.append(last[c])
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         keep = np.flatnonzero(rows <= cols)
         return rows[keep], cols[keep], keep

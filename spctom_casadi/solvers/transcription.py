@@ -394,7 +394,12 @@ class Transcription:
         if self._data is None:
             return {}
         w, p, g = self.symbols
-        shape = NlpShape(self.N, self.control, self._fractions, self._r, self._data[2])
+        index = (np.asarray(v).astype(int) for v in self.layout.split(ca.DM(np.arange(w.numel()))))
+        steps, states, controls = index
+        columns = (steps.ravel(), states, controls.ravel())
+        shape = NlpShape(
+            self.N, self.control, self._fractions, self._r, self._data[2], columns, self._ng[0]
+        )
         H, X, U = self.layout.split(w)
         prm, scale = self._row_parameters(p)
         return IntervalDerivatives(shape, self._spline).functions(w, p, g, H, X, U, prm, scale)
