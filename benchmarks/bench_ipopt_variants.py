@@ -29,7 +29,9 @@ time per iteration (the Ipopt calls' wall time less CasADi's ``t_wall_nlp_*``), 
 functions' time is the same for every variant), each plan re-checked as the suite does (4x
 denser, and independently of the path coefficients); totals at the end.
 ``--variants "torque rows at the interval starts only"`` (with ``--robustness``): the NLP
-without the midpoint torque rows.
+without the midpoint torque rows. ``--variants "between samples"``: the rows between the
+check points as plain samples (the default before the seventh round), and ``"vertex eps
+0.01"`` (0.015, 0.03): the vertex rows with another smoothing (intervals.VERTEX_EPSILON).
 ``--ipopt-cost --arms UR5,Panda``: the same on issue 13's arm plans (``bench_speed.py``'s
 set-up, compiled code, ``[bench]`` extra needed), cold from the stretched quintic.
 (``fast_step_computation no`` is the default before the fifth round; docs/speed.md's
@@ -51,6 +53,7 @@ import casadi as ca
 import numpy as np
 
 import spctom_casadi as sc
+from spctom_casadi.solvers import intervals
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.intervals import end_rows_function
 from spctom_casadi.solvers.quintic import quintic_trajectory
@@ -225,8 +228,8 @@ def ipopt_cost(cases: str, variants_: list[str], repeat: int) -> None:
         hi = limits.scale_jerk(1.2)
         guess = initial_guess(dyn, limits, "quintic")
         trs = {
-            v: TimedTranscription(
-                dyn, 200, limits=limits, compile=True, ipopt_options=COST_VARIANTS[v]
+            v: ROW_VARIANTS.get(v, TimedTranscription)(
+                dyn, 200, limits=limits, compile=True, ipopt_options=COST_VARIANTS.get(v, {})
             )
             for v in variants_
         }
@@ -281,7 +284,33 @@ class StartTorqueRows(TimedTranscription):
         return ca.vec(defect), torque, jerk
 
 
-ROW_VARIANTS = {"torque rows at the interval starts only": StartTorqueRows}
+def vertex_epsilon(eps: float):
+    """The default NLP with another smoothing of the vertex rows (intervals.VERTEX_EPSILON)."""
+
+    class VertexEpsilon(TimedTranscription):
+        def __init__(self, *args, **kwargs) -> None:
+            default, intervals.VERTEX_EPSILON = intervals.VERTEX_EPSILON, eps
+            try:  # the rows are built (SX) inside the constructor
+                super().__init__(*args, **kwargs)
+            finally:
+                intervals.VERTEX_EPSILON = default
+
+    return VertexEpsilon
+
+
+class SampleRows(TimedTranscription):
+    """The rows between the check points as plain samples (the default before the seventh
+    round)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, between="samples", **kwargs)
+
+
+ROW_VARIANTS = {
+    "torque rows at the interval starts only": StartTorqueRows,
+    "between samples": SampleRows,
+    **{f"vertex eps {eps}": vertex_epsilon(eps) for eps in (0.01, 0.015, 0.03)},
+}
 
 
 def alternate(dyn, limits, variants_: list[str], repeat: int, compile, label: str = ""):
@@ -400,8 +429,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.ipopt_cost:
         variants_ = ["default"] + [v for v in args.variants.split(",") if v != "default"]
-        if not args.robustness and set(variants_) & set(ROW_VARIANTS):
-            ap.error("row variants run with --robustness only")
+        if not args.robustness and set(variants_) & {"torque rows at the interval starts only"}:
+            ap.error("that row variant runs with --robustness only (it has no compiled code)")
         if args.arms:
             arms_cost(args.arms, variants_, args.repeat)
             return

@@ -123,6 +123,17 @@ def test_the_nlp_key_follows_the_pseudo_jerks_form(cache, problem):
     assert Transcription(dyn, 20, limits=limits)._source.key == keys["linear"]  # the default
 
 
+def test_the_nlp_key_follows_the_rows_between_the_check_points(cache, problem):
+    # the vertex rows and the plain samples are different NLPs: two libraries
+    _, _, dyn, limits, _ = problem
+    keys = {
+        b: Transcription(dyn, 20, limits=limits, between=b)._source.key
+        for b in ("vertex", "samples")
+    }
+    assert None not in keys.values() and keys["vertex"] != keys["samples"]
+    assert Transcription(dyn, 20, limits=limits)._source.key == keys["vertex"]  # the default
+
+
 @pytest.mark.parametrize("module", [transcription, intervals, nlp_derivatives])
 def test_the_nlp_key_follows_every_module_that_writes_the_nlp(cache, problem, monkeypatch, module):
     # The generated C comes from the transcription, its interval expressions and its

@@ -1,9 +1,9 @@
 """The transcription's Jacobian and Hessian assembled interval by interval
 (spctom_casadi/solvers/nlp_derivatives.py) against CasADi's own derivatives of the same NLP
-graph: the same sparsity pattern, the same values, for every form of the pseudo-jerk and
-for rows with every kind of coefficient (torque and its rate; joint velocities and
-accelerations on an arm; Coulomb and viscous friction, whose rows carry the S, e and f
-coefficients)."""
+graph: the same sparsity pattern, the same values, for every form of the pseudo-jerk and of
+the rows between the check points, and for rows with every kind of coefficient (torque and
+its rate; joint velocities and accelerations on an arm; Coulomb and viscous friction, whose
+rows carry the S, e and f coefficients)."""
 
 import casadi as ca
 import numpy as np
@@ -32,9 +32,9 @@ def _problems(arm_dynamics):
     }
 
 
-def _both(dyn, limits, control):
+def _both(dyn, limits, control, between):
     """(CasADi's, ours) jac_g and hess_lag of one NLP, N = 12, on the virtual machine."""
-    tr = Transcription(dyn, 12, limits=limits, compile=False, control=control)
+    tr = Transcription(dyn, 12, limits=limits, compile=False, control=control, between=between)
     nlp, ours = tr._graph[1], tr._derivatives
     theirs = ca.nlpsol("reference", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0})
     reference = {
@@ -43,10 +43,11 @@ def _both(dyn, limits, control):
     return tr, reference, ours
 
 
+@pytest.mark.parametrize("between", ["vertex", "samples"])
 @pytest.mark.parametrize("control", ["linear", "constant", "jump"])
-def test_assembled_derivatives_equal_casadis(arm_dynamics, control):
+def test_assembled_derivatives_equal_casadis(arm_dynamics, control, between):
     for name, (dyn, limits) in _problems(arm_dynamics).items():
-        tr, theirs, ours = _both(dyn, limits, control)
+        tr, theirs, ours = _both(dyn, limits, control, between)
         # a point off the optimum, margins on every interval, multipliers of both signs:
         # every term of the rows and of their Taylor expansion is exercised
         rng = np.random.default_rng(7)

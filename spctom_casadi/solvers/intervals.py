@@ -6,6 +6,21 @@ rows at the interval's fractions (thesis 2.31, 2.37-2.41).
 The row coefficients come from a callable ``coefficients(k, s) -> (K2, K3)``: the coefficient
 Function at s for the NLP itself, or its second-order Taylor expansion about the current s
 for the derivative code of :mod:`.nlp_derivatives`.
+
+Between the check points (``between``, decision; docs/speed.md, "Seventh round"): a row
+sampled at the fractions 0, 1/2, 1 lets the optimizer ride the limit at the samples and
+bulge over it in between (by up to 1.3 % of the limit on the elbow, 2.7 % on the Panda),
+which the dense check then finds and a back-off re-solve corrects. The default "vertex"
+rows bound the bulge inside the NLP: each interior sample z_j of a normalized row is
+replaced by ``z_j (1 + c_j)`` with ``c_j = (sqrt(beta^2 + eps^2) - eps) / 4`` and
+``beta = z_{j+1} - z_{j-1}`` (:func:`vertex_rows`). The parabola through the three samples
+peaks at ``z_j + beta^2 / (4 k)`` (``k = 2 (2 z_j - z_{j-1} - z_{j+1}) > 0``) when its
+vertex lies between the outer two, i.e. when ``|beta| <= k``, so at most at
+``z_j + |beta| / 4``; ``c_j`` is that slope
+term made smooth at ``beta = 0`` (where it is exact, and where the rows of an active arc
+sit), short of it by at most ``eps / 4``: within its rows, the parabola stays within
+``1 + eps / 4 + c^2 / (1 + c)`` of the limit (tests/test_vertex_rows.py). "samples" keeps
+the plain samples.
 """
 
 from __future__ import annotations
@@ -14,50 +29,97 @@ import casadi as ca
 import numpy as np
 
 STATES = {"constant": 3, "linear": 4, "jump": 4}  # (s, sd, sdd) or (s, sd, sdd, sddd) at every node
+BETWEEN = ("vertex", "samples")
+# The smoothing of |beta| in the vertex rows, on rows normalized to [-1, 1]: exact at beta =
+# 0 and short of |beta| / 4 by at most eps / 4 = 0.5 % of the limit (the dense check and the
+# local back-off take what is left), with the row's curvature in beta 1 / (4 eps) = 12.5.
+# Measured (docs/speed.md, "Seventh round"): 1e-3 makes Ipopt crawl (946 iterations on the
+# elbow default); of 0.01, 0.015, 0.02, 0.03 and 0.05, 0.02 takes the fewest iterations
+# over the elbow cases and the arms (0.05 leaves back-offs that 0.02 does not).
+VERTEX_EPSILON = 0.02
 
 
 def interval_function(
-    K: ca.Function, r2: int, r3: int, fractions: np.ndarray, control: str = "linear"
+    K: ca.Function,
+    r2: int,
+    r3: int,
+    fractions: np.ndarray,
+    control: str = "linear",
+    between: str = "vertex",
 ) -> ca.Function:
     """Defects and normalized row values of one interval (mapped over all N).
 
     ``control``: "constant", states (s, sd, sdd) and u the pseudo-jerk, whose rows are taken
     at every fraction including the end (the jerk jumps at the nodes); "linear", states
     (s, sd, sdd, sddd) and u the pseudo-snap, the jerk continuous, so its end row is the next
-    interval's start row (the last node's is :func:`end_rows_function`)."""
+    interval's start row (the last node's is :func:`end_rows_function`). ``between``: the
+    interior rows as "vertex" rows or plain "samples" (module docstring)."""
     nx = STATES[control]
     x0, x1 = ca.SX.sym("x0", nx), ca.SX.sym("x1", nx)
     u, h = ca.SX.sym("u"), ca.SX.sym("h")
     prm = [ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))]
-    rows = interval_rows(lambda _k, s: K(s), x0, x1, u, h, prm, fractions, control)
+    rows = interval_rows(lambda _k, s: K(s), x0, x1, u, h, prm, fractions, control, between)
     return ca.Function("interval", [x0, x1, u, h, *prm], list(rows))
 
 
-def interval_rows(coefficients, x0, x1, u, h, prm, fractions, control: str):
-    """One interval's defects, normalized second- and third-order rows (SX), with the row
-    coefficients at the state of fraction k from ``coefficients(k, s)`` (K2, K3); ``prm``:
-    the rows' mid-sums and ranges. The fractions whose rows exist are :func:`row_fractions`."""
+def interval_rows(coefficients, x0, x1, u, h, prm, fractions, control: str, between: str):
+    """One interval's defects, normalized second- and third-order rows (SX): the rows of
+    :func:`limit_rows` on the values of :func:`interval_points`."""
+    second, third = interval_points(coefficients, x0, u, h, prm, fractions, control, between)
+    return (interval_defect(x0, x1, u, h, control), *limit_rows(second, third, control, between))
+
+
+def interval_points(coefficients, x0, u, h, prm, fractions, control: str, between: str):
+    """The normalized second- and third-order row values (lists of SX columns) at each
+    fraction of :func:`row_fractions`, with the row coefficients at the state of fraction k
+    from ``coefficients(k, s)`` (K2, K3); ``prm``: the rows' mid-sums and ranges."""
     mid2, rng2, mid3, rng3 = prm
     second, third = [], []
-    for k, f in enumerate(fractions):
+    for k, f in enumerate(row_fractions(fractions, control, between)):
         x = advance(x0, u, f * h)
-        interior = k < len(fractions) - 1  # continuous rows: end = next interval's start
-        if not (interior or control != "linear"):
-            continue
         v2, v3 = row_values(coefficients(k, x[0]), *x[:3], x[3] if x0.numel() == 4 else u)
-        if interior:
-            second.append((2 * v2 - mid2) / rng2)
+        second.append((2 * v2 - mid2) / rng2)
         third.append((2 * v3 - mid3) / rng3)
+    return second, third
+
+
+def limit_rows(second: list, third: list, control: str, between: str) -> tuple[ca.SX, ca.SX]:
+    """The NLP's rows from the point values of :func:`interval_points`: the vertex rows (or
+    the samples), the second-order ones short of the interval's end (the next interval's
+    start row), and so the third-order ones of the linear form."""
+    m = len(second) - (control != "linear" or between == "vertex")  # rows short of the end
+    if between == "vertex":
+        second, third = vertex_rows(second), vertex_rows(third)
+    keep = third[:m] if control == "linear" else third
+    return ca.vertcat(*second[:m]), ca.vertcat(*keep)
+
+
+def interval_defect(x0, x1, u, h, control: str):
+    """The exact end state of the interval less the next node (s, sd, sdd only for the
+    jumping jerk)."""
     defect = ca.vertcat(*advance(x0, u, h)) - x1
-    if control == "jump":
-        defect = defect[:3]
-    return defect, ca.vertcat(*second), ca.vertcat(*third)
+    return defect[:3] if control == "jump" else defect
 
 
-def row_fractions(fractions: np.ndarray, control: str) -> np.ndarray:
-    """The fractions of an interval at which :func:`interval_rows` reads coefficients: all
-    but the end for the linear form (its end row is the next interval's start row)."""
-    return fractions[:-1] if control == "linear" else fractions
+def vertex_rows(z: list) -> list:
+    """The rows at equally spaced fractions with each interior sample z_j replaced by its
+    vertex row ``z_j (1 + c_j)``, ``c_j = (sqrt(beta^2 + eps^2) - eps) / 4``, ``beta = z_{j+1}
+    - z_{j-1}`` (module docstring): with |z_{j-1}|, |row|, |z_{j+1}| <= 1 the parabola
+    through the three samples stays within ``1 + eps / 4 + c^2 / (1 + c)`` between them
+    (the last term the product form's own slack: |z_j| <= 1 / (1 + c) against 1 - c; a
+    product, not a sum, so that one row bounds both sides of the limit)."""
+    out = [z[0]]
+    for j in range(1, len(z) - 1):
+        beta = z[j + 1] - z[j - 1]
+        out.append(z[j] * (1 + (ca.sqrt(beta**2 + VERTEX_EPSILON**2) - VERTEX_EPSILON) / 4))
+    return out + [z[-1]]
+
+
+def row_fractions(fractions: np.ndarray, control: str, between: str = "vertex") -> np.ndarray:
+    """The fractions of an interval at which :func:`interval_rows` reads coefficients: all,
+    except the end for the linear form's plain samples (its end row is the next interval's
+    start row; the vertex rows need the end value within the interval)."""
+    return fractions[:-1] if control == "linear" and between == "samples" else fractions
 
 
 def end_rows_function(K: ca.Function, r3: int) -> ca.Function:

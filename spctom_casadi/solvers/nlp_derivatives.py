@@ -55,8 +55,8 @@ class NlpShape:
     """Where things sit in the NLP of :class:`.transcription.Transcription`: N intervals,
     the control's form, the interval fractions, the row counts, the live coefficients, the
     decision vector's indices of the steps (N,), states (nx, N + 1) and controls (N,) as
-    the transcription's layout places them, and the first limit row of g (after the
-    defects and the steps' equality rows)."""
+    the transcription's layout places them, the first limit row of g (after the
+    defects and the steps' equality rows) and the rows between the check points."""
 
     N: int
     control: str
@@ -65,6 +65,7 @@ class NlpShape:
     live: np.ndarray
     columns: tuple[np.ndarray, np.ndarray, np.ndarray]
     first_limit_row: int
+    between: str = "vertex"
 
     @property
     def nx(self) -> int:
@@ -76,7 +77,7 @@ class NlpShape:
 
     @property
     def points(self) -> np.ndarray:  # fractions with coefficient reads
-        return row_fractions(self.fractions, self.control)
+        return row_fractions(self.fractions, self.control, self.between)
 
 
 class IntervalDerivatives:
@@ -108,7 +109,7 @@ class IntervalDerivatives:
             return taylor_coefficients(kd[:, k], s_bar[k], s, sh.live, sh.rows)
 
         defect, second, third = interval_rows(
-            coefficients, x0, x1, u, h, prm, sh.fractions, sh.control
+            coefficients, x0, x1, u, h, prm, sh.fractions, sh.control, sh.between
         )
         g = ca.vertcat(defect, scale * second, scale * third)
         lam = [ca.SX.sym(n, e.numel()) for n, e in (("ld", defect), ("l2", second), ("l3", third))]

@@ -35,14 +35,20 @@ margins m_k as NLP *parameters*: a solve with other limits reuses the built solv
 interval expressions are :mod:`.intervals`'; with the spline coefficients (the default) the
 NLP's Jacobian and Hessian are assembled interval by interval (:mod:`.nlp_derivatives`).
 
-Between-node safety (decision): interior check points (default 1, the midpoint), then the
-dense check of the returned Trajectory, interval by interval. Where intervals break a limit
-by more than 0.1 %, their own margins m_k are raised (by their excess) and the NLP is
-re-solved warm, at most :data:`LOCAL_BACKOFFS` times; what is still over goes to the uniform
-back-off of every solver (:mod:`spctom_casadi.solvers.certify`: every m_k raised to the
-measured excess, at most ``max_backoffs`` times). The local step matters for the linear
-form, whose rate can peak between the check points where the active limits switch: a uniform
-back-off would cost the whole motion that one interval's excess.
+Between-node safety (decision): interior check points (default 1, the midpoint) whose rows
+are vertex rows (``between="vertex"``, :mod:`.intervals`: they bound the parabola through
+each interval's samples, so the optimizer cannot ride a limit at the samples and bulge over
+it in between), then the dense check of the returned Trajectory, interval by interval.
+Where intervals still break a limit by more than 0.1 %, their own margins m_k are raised
+(by their excess) and the NLP is re-solved warm, at most :data:`LOCAL_BACKOFFS` times; what
+is still over goes to the uniform back-off of every solver
+(:mod:`spctom_casadi.solvers.certify`: every m_k raised to the measured excess, at most
+``max_backoffs`` times). The local step matters where a row is not close to a parabola
+within an interval (the UR5's squared joint velocities near the end of its path): a
+uniform back-off would cost the whole motion that one interval's excess. With plain samples
+(``between="samples"``, the default until issue 13's seventh round) the elbow default and
+the arms needed 1-3 local re-solves (a third of the arms' iterations); with vertex rows
+the elbow none, the Panda 1, the UR5 2 (docs/speed.md).
 """
 
 from __future__ import annotations
@@ -79,6 +85,7 @@ from spctom_casadi.solvers.certify import (
 )
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.intervals import (
+    BETWEEN,
     STATES,
     end_rows_function,
     interval_function,
@@ -118,6 +125,7 @@ class IpoptInfo(SolverInfo):
     intervals: int
     check_points: int
     control: str = "constant"  # the pseudo-jerk: "linear" (continuous) or "constant"
+    between: str = "samples"  # the rows between the check points: "vertex" or "samples"
     local_backoffs: int = 0  # re-solves with a back-off on single intervals (last plan)
     local_margin: float = 0.0  # the largest of those intervals' margins
     ipopt_status: str = ""
@@ -293,12 +301,18 @@ class Transcription:
         limits: Limits | None = None,
         compile="auto",
         control: str = "linear",
+        between: str = "vertex",
     ) -> None:
         """``control``: the pseudo-jerk's representation (module docstring): "linear" in each
         interval and continuous (states s, sd, sdd, sddd, a constant pseudo-snap per interval;
         the default, second order in the step), "constant" per interval (the design card's
         states s, sd, sdd, first order in the step) or "jump" (linear, free to jump at the
         nodes; measured, slower).
+
+        ``between``: how the interior check points' rows bound a limit between the samples
+        (:mod:`.intervals`): "vertex" (the default) bounds the parabola through the
+        samples, so that the plan rarely needs a back-off re-solve; "samples" the plain
+        samples (before issue 13's seventh round: docs/speed.md).
 
         ``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
         time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
@@ -311,8 +325,11 @@ class Transcription:
             raise ValueError(f"need at least 4 intervals, got {intervals}")
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
+        if between not in BETWEEN:
+            raise ValueError(f"between must be one of {BETWEEN}, got {between!r}")
         t0 = time.perf_counter()
         self.dynamics, self.N, self.n, self.control = dynamics, intervals, dynamics.n, control
+        self.between = between
         self.layout = _Layout(intervals, STATES[control])
         fractions = np.linspace(0.0, 1.0, check_points + 2)
         self.points = fractions.size
@@ -325,7 +342,7 @@ class Transcription:
             self._data = data = coefficient_data(dynamics, self.template)
             self._r = data[3]
             self._coefficients = lambda: spline_function(*data, spline=self._spline)
-            key_code = _data_digest(data, fractions, control)
+            key_code = _data_digest(data, fractions, control, between)
         else:
             K, self._data = coefficient_function(dynamics, self.template, coefficients), None
             self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
@@ -362,7 +379,7 @@ class Transcription:
     @functools.cached_property
     def _interval(self) -> ca.Function:
         r2, r3 = self._r
-        return interval_function(self._K, r2, r3, self._fractions, self.control)
+        return interval_function(self._K, r2, r3, self._fractions, self.control, self.between)
 
     @property
     def symbols(self) -> NlpSymbols:
@@ -398,7 +415,14 @@ class Transcription:
         steps, states, controls = index
         columns = (steps.ravel(), states, controls.ravel())
         shape = NlpShape(
-            self.N, self.control, self._fractions, self._r, self._data[2], columns, self._ng[0]
+            self.N,
+            self.control,
+            self._fractions,
+            self._r,
+            self._data[2],
+            columns,
+            self._ng[0],
+            self.between,
         )
         H, X, U = self.layout.split(w)
         prm, scale = self._row_parameters(p)
@@ -437,7 +461,7 @@ class Transcription:
         casadi_opts = {k: v for k, v in sorted(options.items()) if not k.startswith("ipopt.")}
         return (
             f"{dyn.robot.name}_{dyn.path.name}_N{self.N}_p{self.points}_{'-'.join(self.kinds)}"
-            f"_{self.control}_{coefficients}_{casadi_opts}_{_source_hash()}"
+            f"_{self.control}_{self.between}_{coefficients}_{casadi_opts}_{_source_hash()}"
         )
 
     def _solve_nlp(self, w0, p, bounds, warm: bool) -> dict:
@@ -570,6 +594,7 @@ class Transcription:
     def _info(self, stats: dict, iterations: int, margin: float, seconds: float) -> IpoptInfo:
         return IpoptInfo(
             control=self.control,
+            between=self.between,
             ipopt_status=stats["return_status"],
             ipopt_iterations=iterations,
             intervals=self.N,
@@ -625,13 +650,13 @@ def _local_margins(local: np.ndarray, margin: float, ratios: np.ndarray, toleran
     return out
 
 
-def _data_digest(data, fractions: np.ndarray, control: str) -> str:
+def _data_digest(data, fractions: np.ndarray, control: str, between: str) -> str:
     """A hash of what defines the interval code besides this module's source (in the
     description): the spline's knots, values and live outputs, the row counts, the check
-    points' fractions and the control's form. As the serialized interval Function would,
-    without building it."""
+    points' fractions, the control's form and the rows between them. As the serialized
+    interval Function would, without building it."""
     grid, values, live, rows = data
-    digest = hashlib.sha256(repr((rows, values.shape, control)).encode())
+    digest = hashlib.sha256(repr((rows, values.shape, control, between)).encode())
     for array in (grid, values, live, fractions):
         digest.update(np.ascontiguousarray(array).tobytes())
     return digest.hexdigest()
