@@ -64,27 +64,34 @@ def interval_function(
 
 def interval_rows(coefficients, x0, x1, u, h, prm, fractions, control: str, between: str):
     """One interval's defects, normalized second- and third-order rows (SX): the rows of
-    :func:`limit_rows` on the values of :func:`interval_points`."""
-    second, third = interval_points(coefficients, x0, u, h, prm, fractions, control, between)
+    :func:`limit_rows` on the values of :func:`point_rows` at each :func:`point_states`,
+    with the row coefficients at point k from ``coefficients(k, s)`` (K2, K3)."""
+    points = point_states(x0, u, h, fractions, control, between)
+    values = [point_rows(coefficients(k, y[0]), y, prm) for k, y in enumerate(points)]
+    second, third = [v[0] for v in values], [v[1] for v in values]
     return (interval_defect(x0, x1, u, h, control), *limit_rows(second, third, control, between))
 
 
-def interval_points(coefficients, x0, u, h, prm, fractions, control: str, between: str):
-    """The normalized second- and third-order row values (lists of SX columns) at each
-    fraction of :func:`row_fractions`, with the row coefficients at the state of fraction k
-    from ``coefficients(k, s)`` (K2, K3); ``prm``: the rows' mid-sums and ranges."""
-    mid2, rng2, mid3, rng3 = prm
-    second, third = [], []
-    for k, f in enumerate(row_fractions(fractions, control, between)):
+def point_states(x0, u, h, fractions, control: str, between: str) -> list[ca.SX]:
+    """(s, sd, sdd, sddd) at each fraction of :func:`row_fractions` of the interval (the
+    pseudo-jerk u itself for the constant form)."""
+    out = []
+    for f in row_fractions(fractions, control, between):
         x = advance(x0, u, f * h)
-        v2, v3 = row_values(coefficients(k, x[0]), *x[:3], x[3] if x0.numel() == 4 else u)
-        second.append((2 * v2 - mid2) / rng2)
-        third.append((2 * v3 - mid3) / rng3)
-    return second, third
+        out.append(ca.vertcat(*x[:3], x[3] if x0.numel() == 4 else u))
+    return out
+
+
+def point_rows(coefficients, y, prm) -> tuple[ca.SX, ca.SX]:
+    """The normalized second- and third-order rows at one point y = (s, sd, sdd, sddd) with
+    the row coefficients (K2, K3) there; ``prm``: the rows' mid-sums and ranges."""
+    mid2, rng2, mid3, rng3 = prm
+    v2, v3 = row_values(coefficients, y[0], y[1], y[2], y[3])
+    return (2 * v2 - mid2) / rng2, (2 * v3 - mid3) / rng3
 
 
 def limit_rows(second: list, third: list, control: str, between: str) -> tuple[ca.SX, ca.SX]:
-    """The NLP's rows from the point values of :func:`interval_points`: the vertex rows (or
+    """The NLP's rows from the point values of :func:`point_rows`: the vertex rows (or
     the samples), the second-order ones short of the interval's end (the next interval's
     start row), and so the third-order ones of the linear form."""
     m = len(second) - (control != "linear" or between == "vertex")  # rows short of the end

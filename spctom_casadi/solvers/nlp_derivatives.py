@@ -26,9 +26,11 @@ import numpy as np
 
 from spctom_casadi.solvers.intervals import (
     STATES,
-    advance,
     end_rows,
-    interval_rows,
+    interval_defect,
+    limit_rows,
+    point_rows,
+    point_states,
     row_fractions,
     row_matrices,
 )
@@ -102,27 +104,34 @@ class IntervalDerivatives:
         return x0, x1, u, h, prm, scale, kd, s_bar
 
     def _build_interval(self) -> None:
+        """Each interval's Jacobian and Hessian, by the chain rule through its points
+        (:func:`_through_points`)."""
         sh = self.shape
         x0, x1, u, h, prm, scale, kd, s_bar = self._symbols()
-
-        def coefficients(k, s):
-            return taylor_coefficients(kd[:, k], s_bar[k], s, sh.live, sh.rows)
-
-        defect, second, third = interval_rows(
-            coefficients, x0, x1, u, h, prm, sh.fractions, sh.control, sh.between
-        )
-        g = ca.vertcat(defect, scale * second, scale * third)
-        lam = [ca.SX.sym(n, e.numel()) for n, e in (("ld", defect), ("l2", second), ("l3", third))]
-        lagrangian = ca.dot(lam[0], defect) + scale * (
-            ca.dot(lam[1], second) + ca.dot(lam[2], third)
-        )
         z = ca.vertcat(x0, u, h)  # the next node x1 enters linearly (its defect)
+        y_of_z = point_states(x0, u, h, sh.fractions, sh.control, sh.between)
+        ys = [ca.SX.sym(f"y{k}", 4) for k in range(len(y_of_z))]
+        Z = []
+        for k, y in enumerate(ys):
+            co = taylor_coefficients(kd[:, k], s_bar[k], y[0], sh.live, sh.rows)
+            Z.append(ca.vertcat(*point_rows(co, y, prm)))
+        r2, r = sh.rows[0], Z[0].numel()
+        Zs = ca.SX.sym("Z", r * len(Z))
+        parts = ca.vertsplit(Zs, list(range(0, Zs.numel() + 1, r)))
+        second, third = limit_rows(
+            [q[:r2] for q in parts], [q[r2:] for q in parts], sh.control, sh.between
+        )
+        defect = interval_defect(x0, x1, u, h, sh.control)
+        lam = [ca.SX.sym(n, e.numel()) for n, e in (("ld", defect), ("l2", second), ("l3", third))]
+        rows = scale * ca.vertcat(second, third)
+        hess, rows_z = _through_points(rows, ca.vertcat(lam[1], lam[2]), Zs, Z, ys, y_of_z, z)
+        hess += ca.hessian(ca.dot(lam[0], defect), z)[0]
+        jac = ca.vertcat(ca.jacobian(defect, ca.vertcat(x0, x1, u, h)), _with_next(rows_z, sh.nx))
         args = [x0, x1, u, h, *prm, scale, kd, s_bar]
         self.n2, self.n3 = second.numel(), third.numel()
-        self.jac = ca.Function("interval_jac", args, [ca.jacobian(g, ca.vertcat(x0, x1, u, h))])
-        self.hess = ca.Function("interval_hess", [*args, *lam], [ca.hessian(lagrangian, z)[0]])
-        points = [advance(x0, u, f * h)[0] for f in sh.points]
-        self.s_at = ca.Function("s_at", [x0, u, h], [ca.vertcat(*points)])
+        self.jac = ca.Function("interval_jac", args, [jac])
+        self.hess = ca.Function("interval_hess", [*args, *lam], [hess])
+        self.s_at = ca.Function("s_at", [x0, u, h], [ca.vertcat(*(y_k[0] for y_k in y_of_z))])
 
     def _build_end(self) -> None:
         """The linear form's rows at the last node, on x = (s, sd, sdd, sddd) alone."""
@@ -231,6 +240,41 @@ class IntervalDerivatives:
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         keep = np.flatnonzero(rows <= cols)
         return rows[keep], cols[keep], keep
+
+
+def _through_points(rows, lam, Zs, Z, ys, y_of_z, z) -> tuple[ca.SX, ca.SX]:
+    """The Hessian of ``lam . rows`` and the Jacobian of ``rows`` in z, where the rows are a
+    map of the stacked point values Zs (symbols), the values Z_p functions of the points'
+    states ys (symbols) and the states y_of_z polynomials in z. By the chain rule,
+
+        H = J_y^T (J_Z^T H_R J_Z + diag_p hess(w_p . Z_p)) J_y + sum_i g_i hess(y_i(z)),
+
+    with w = d(lam . rows)/dZ, g = J_Z^T w, and the small blocks J_Z = dZ_p/dy_p (per point)
+    and J_y = dy/dz: exact, but the vertex rows' coupling of three points enters through the
+    (row, point) matrix H_R alone. Instructions against differentiating the rows through Z's
+    expressions: the elbow's vertex rows 2980 -> 1840 (Jacobian), 7350 -> 4670 (Hessian),
+    its plain samples 1510 -> 980, 1950 -> 1360; the UR5's Hessian 16600 -> 9200 and
+    3900 -> 2500."""
+    H_R, w = ca.hessian(ca.dot(lam, rows), Zs)
+    J_Z = ca.diagcat(*(ca.jacobian(Z_p, y) for Z_p, y in zip(Z, ys, strict=True)))
+    r, W = Z[0].numel(), ca.SX.sym("w", Z[0].numel())
+    point_hessians = [
+        ca.substitute(ca.hessian(ca.dot(W, Z_p), y)[0], W, w[k * r : (k + 1) * r])
+        for k, (Z_p, y) in enumerate(zip(Z, ys, strict=True))
+    ]
+    y, y_z = ca.vertcat(*ys), ca.vertcat(*y_of_z)
+    J_y, G = ca.jacobian(y_z, z), ca.SX.sym("g", y.numel())
+    hess = ca.mtimes([J_y.T, ca.mtimes([J_Z.T, H_R, J_Z]) + ca.diagcat(*point_hessians), J_y])
+    hess += ca.substitute(ca.hessian(ca.dot(G, y_z), z)[0], G, ca.mtimes(J_Z.T, w))
+    rows_z = ca.mtimes([ca.jacobian(rows, Zs), J_Z, J_y])
+    # back from the intermediate symbols: Z at the points' states, the states at z
+    hess, rows_z = ca.substitute([hess, rows_z], [Zs], [ca.vertcat(*Z)])
+    return tuple(ca.substitute([hess, rows_z], [y], [y_z]))
+
+
+def _with_next(jac_z: ca.SX, nx: int) -> ca.SX:
+    """A Jacobian in z = (x0, u, h) with the zero columns of x1 inserted: in (x0, x1, u, h)."""
+    return ca.horzcat(jac_z[:, :nx], ca.SX(jac_z.size1(), nx), jac_z[:, nx:])
 
 
 def _nonzeros(matrix: ca.MX) -> ca.MX:
