@@ -98,9 +98,10 @@ CONTROLS = ("linear", "constant", "jump")
 # Re-solves with a back-off local to the intervals whose dense check fails, before the
 # certificate's uniform back-off (which costs the whole motion the worst interval's excess:
 # elbow parabolic medium, linear form, N = 60: T +0.47 % uniform, +0.02 % local). Each is a
-# warm solve of 2-25 iterations; elbow parabolic medium at N = 60 / 100 / 150 / 200 takes
-# 2 / 2 / 3 / 1, the UR5 and Panda 3 (6 allowed: an interval whose rate peaks between its
-# check points can need a margin of ~15 %).
+# warm solve of 2-25 iterations; with the vertex rows elbow parabolic medium at N = 60 / 100
+# / 150 / 200 takes 1 / 1 / 0 / 0 (with plain samples 2 / 2 / 3 / 1), the UR5 2 and the Panda
+# 1 (3 each with samples; 6 allowed: an interval whose rate peaks between its check points
+# can need a margin of ~15 %).
 LOCAL_BACKOFFS = 6
 # Each round backs an interval off by this times its excess. 1, not 2 (docs/speed.md, fourth
 # round): a re-solve's iterations grow with the margin (elbow x1.2: 17 at 2x, 12 at 1x), and
