@@ -227,12 +227,7 @@ def ipopt_cost(cases: str, variants_: list[str], repeat: int) -> None:
         limits = sc.load_limits("elbow", limit_name)
         hi = limits.scale_jerk(1.2)
         guess = initial_guess(dyn, limits, "quintic")
-        trs = {
-            v: ROW_VARIANTS.get(v, TimedTranscription)(
-                dyn, 200, limits=limits, compile=True, ipopt_options=COST_VARIANTS.get(v, {})
-            )
-            for v in variants_
-        }
+        trs = variant_transcriptions(dyn, limits, variants_, compile=True)
         rows = {v: [] for v in variants_}
         for _ in range(repeat):
             for v, tr in trs.items():
@@ -313,17 +308,23 @@ ROW_VARIANTS = {
 }
 
 
-def alternate(dyn, limits, variants_: list[str], repeat: int, compile, label: str = ""):
-    """Each variant's NLP solved cold from the stretched quintic, the variants alternated in
-    each of ``repeat`` rounds: {variant: [(wall, (Ipopt, functions, iterations), traj)]}
-    (a failed solve is printed and left out) and the default's code."""
-    guess = initial_guess(dyn, limits, "quintic")
-    trs = {
+def variant_transcriptions(dyn, limits, variants_: list[str], compile) -> dict:
+    """{variant: its NLP} for N = 200: a row variant's class, else the default's with the
+    variant's Ipopt options."""
+    return {
         v: ROW_VARIANTS.get(v, TimedTranscription)(
             dyn, 200, limits=limits, compile=compile, ipopt_options=COST_VARIANTS.get(v, {})
         )
         for v in variants_
     }
+
+
+def alternate(dyn, limits, variants_: list[str], repeat: int, compile, label: str = ""):
+    """Each variant's NLP solved cold from the stretched quintic, the variants alternated in
+    each of ``repeat`` rounds: {variant: [(wall, (Ipopt, functions, iterations), traj)]}
+    (a failed solve is printed and left out) and the default's code."""
+    guess = initial_guess(dyn, limits, "quintic")
+    trs = variant_transcriptions(dyn, limits, variants_, compile)
     runs = {v: [] for v in variants_}
     for _ in range(repeat):
         for v, tr in trs.items():

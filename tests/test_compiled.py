@@ -112,26 +112,16 @@ def test_the_nlp_key_follows_the_path_data_not_only_its_name(cache, problem):
     assert key(path.position) != key(lambda s: 0.99 * path.position(s))
 
 
-def test_the_nlp_key_follows_the_pseudo_jerks_form(cache, problem):
-    # the linear and the constant pseudo-jerk are different NLPs: two libraries
+@pytest.mark.parametrize(
+    "option, forms", [("control", ("linear", "constant")), ("between", ("vertex", "samples"))]
+)
+def test_the_nlp_key_follows_the_nlp_s_forms(cache, problem, option, forms):
+    # the linear and the constant pseudo-jerk, the vertex rows and the plain samples between
+    # the check points are different NLPs: two libraries each (the first form the default)
     _, _, dyn, limits, _ = problem
-    keys = {
-        c: Transcription(dyn, 20, limits=limits, control=c)._source.key
-        for c in ("linear", "constant")
-    }
-    assert None not in keys.values() and keys["linear"] != keys["constant"]
-    assert Transcription(dyn, 20, limits=limits)._source.key == keys["linear"]  # the default
-
-
-def test_the_nlp_key_follows_the_rows_between_the_check_points(cache, problem):
-    # the vertex rows and the plain samples are different NLPs: two libraries
-    _, _, dyn, limits, _ = problem
-    keys = {
-        b: Transcription(dyn, 20, limits=limits, between=b)._source.key
-        for b in ("vertex", "samples")
-    }
-    assert None not in keys.values() and keys["vertex"] != keys["samples"]
-    assert Transcription(dyn, 20, limits=limits)._source.key == keys["vertex"]  # the default
+    keys = {f: Transcription(dyn, 20, limits=limits, **{option: f})._source.key for f in forms}
+    assert None not in keys.values() and keys[forms[0]] != keys[forms[1]]
+    assert Transcription(dyn, 20, limits=limits)._source.key == keys[forms[0]]
 
 
 @pytest.mark.parametrize("module", [transcription, intervals, nlp_derivatives])
