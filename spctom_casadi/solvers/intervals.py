@@ -16,11 +16,10 @@ replaced by ``z_j (1 + c_j)`` with ``c_j = (sqrt(beta^2 + eps^2) - eps) / 4`` an
 ``beta = z_{j+1} - z_{j-1}`` (:func:`vertex_rows`). The parabola through the three samples
 peaks at ``z_j + beta^2 / (4 k)`` (``k = 2 (2 z_j - z_{j-1} - z_{j+1}) > 0``) when its
 vertex lies between the outer two, i.e. when ``|beta| <= k``, so at most at
-``z_j + |beta| / 4``; ``c_j`` is that slope
-term made smooth at ``beta = 0`` (where it is exact, and where the rows of an active arc
-sit), short of it by at most ``eps / 4``: within its rows, the parabola stays within
-``1 + eps / 4 + c^2 / (1 + c)`` of the limit (tests/test_vertex_rows.py). "samples" keeps
-the plain samples.
+``z_j + |beta| / 4``; ``c_j`` is that slope term made smooth at ``beta = 0`` (where it is
+exact, and where the rows of an active arc sit), short of it by at most ``eps / 4``: within
+its rows, the parabola stays within ``1 + eps / 4 + c^2 / (1 + c)`` of the limit
+(tests/test_vertex_rows.py). "samples" keeps the plain samples.
 """
 
 from __future__ import annotations
@@ -34,8 +33,9 @@ BETWEEN = ("vertex", "samples")
 # 0 and short of |beta| / 4 by at most eps / 4 = 0.5 % of the limit (the dense check and the
 # local back-off take what is left), with the row's curvature in beta 1 / (4 eps) = 12.5.
 # Measured (docs/speed.md, "Seventh round"): 1e-3 makes Ipopt crawl (946 iterations on the
-# elbow default); of 0.01, 0.015, 0.02, 0.03 and 0.05, 0.02 takes the fewest iterations
-# over the elbow cases and the arms (0.05 leaves back-offs that 0.02 does not).
+# elbow default), 0.03 and 0.05 leave back-offs; 0.015 and 0.02 take about as many
+# iterations over the elbow cases, the arms and the robustness problems (726 / 716), 0.02
+# the elbow default the fewest (23 against 29).
 VERTEX_EPSILON = 0.02
 
 

@@ -126,7 +126,9 @@ class IpoptInfo(SolverInfo):
     intervals: int
     check_points: int
     control: str = "constant"  # the pseudo-jerk: "linear" (continuous) or "constant"
-    between: str = "samples"  # the rows between the check points: "vertex" or "samples"
+    # the rows between the check points, "vertex" or "samples" (a plan saved before the
+    # vertex rows has none: samples)
+    between: str = "samples"
     local_backoffs: int = 0  # re-solves with a back-off on single intervals (last plan)
     local_margin: float = 0.0  # the largest of those intervals' margins
     ipopt_status: str = ""
