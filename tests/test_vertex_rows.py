@@ -91,6 +91,14 @@ def test_the_vertex_rows_cost_no_motion_time(first_plans):
     assert first_plans["vertex"].motion_time >= 2.447116 * (1 - 1e-4)  # a coarse grid is not faster
 
 
+def test_the_vertex_rows_are_the_default_with_one_check_point_only(pd_parabolic):
+    # with none there is nothing between the samples to bound; with two or more the denser
+    # samples bound the bulges themselves (Transcription's docstring has the measurements)
+    limits = sc.load_limits("elbow", "medium")
+    forms = {k: Transcription(pd_parabolic, 8, k, limits=limits).between for k in (0, 1, 2, 3)}
+    assert forms == {0: "samples", 1: "vertex", 2: "samples", 3: "samples"}
+
+
 def test_an_unknown_form_of_the_rows_is_refused(pd_parabolic):
     with pytest.raises(ValueError, match="between must be one of"):
         Transcription(pd_parabolic, 20, limits=sc.load_limits("elbow", "medium"), between="max")

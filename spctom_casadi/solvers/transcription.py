@@ -304,7 +304,7 @@ class Transcription:
         limits: Limits | None = None,
         compile="auto",
         control: str = "linear",
-        between: str = "vertex",
+        between: str | None = None,
     ) -> None:
         """``control``: the pseudo-jerk's representation (module docstring): "linear" in each
         interval and continuous (states s, sd, sdd, sddd, a constant pseudo-snap per interval;
@@ -313,9 +313,13 @@ class Transcription:
         nodes; measured, slower).
 
         ``between``: how the interior check points' rows bound a limit between the samples
-        (:mod:`.intervals`): "vertex" (the default) bounds the parabola through the
-        samples, so that the plan rarely needs a back-off re-solve; "samples" the plain
-        samples (before issue 13's seventh round: docs/speed.md).
+        (:mod:`.intervals`): "vertex" bounds the parabola through the samples, so that the
+        plan rarely needs a back-off re-solve; "samples" the plain samples (before issue
+        13's seventh round: docs/speed.md). The default (None) is "vertex" with one check
+        point and "samples" with any other number: with none there is nothing between the
+        samples to bound, and with 2 or 3 the denser samples catch the bulges themselves
+        while the vertex rows' overlapping triples cost Ipopt iterations (elbow default: 92
+        and 52 against 28 and 39).
 
         ``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
         time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
@@ -328,6 +332,7 @@ class Transcription:
             raise ValueError(f"need at least 4 intervals, got {intervals}")
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
+        between = between or ("vertex" if check_points == 1 else "samples")
         if between not in BETWEEN:
             raise ValueError(f"between must be one of {BETWEEN}, got {between!r}")
         t0 = time.perf_counter()
