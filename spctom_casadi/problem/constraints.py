@@ -21,6 +21,11 @@ Third-order rows (torque rate (2.31) and joint jerk), per row r::
 - torque rate: (a, b, c, d) of PathDynamics, e = Fv, f = dFv (viscous friction's rate);
 - joint jerk ``q' sddd + 3 q'' sd sdd + q''' sd^3`` (the corrected (2.25)).
 
+State rows: the joint velocity and tool speed rows bound a function of the state (s, sd)
+alone, ``Q(s) sd^2``, so their time derivative at a point is a function of that point's
+(s, sd, sdd): ``d/dt (Q sd^2) = (Q_s sd^2 + 2 Q sdd) sd`` with ``Q_s = dQ/ds``
+(:func:`state_row_slopes`; the transcription bounds them between its check points by it).
+
 The PCTOM, the velocity limit curves and the transcription all read these rows: a new kind
 of limit is a row of :data:`spctom_casadi.problem.limits.KINDS` plus its formula here
 (:data:`ROW_FORMULAS`). Inputs may be numpy arrays (m, n) on a grid or CasADi
@@ -102,6 +107,36 @@ ROW_FORMULAS = {
     "tool_speed": (_tool_speed, 2),
     "tool_acceleration": (_tool_acceleration, 1),
 }
+
+
+# The state rows' kinds (module docstring) and dQ/ds of their rows: joint velocity 2 q' q'',
+# tool speed 2 r' . r''.
+STATE_ROW_SLOPES = {
+    "joint_velocity": lambda co, sym: 2 * co.dq * co.ddq,
+    "tool_speed": lambda co, sym: (
+        2 * ca.dot(co.dr, co.ddr) if sym else 2 * np.sum(co.dr * co.ddr, axis=1, keepdims=True)
+    ),
+}
+
+
+def state_rows(limits: Limits) -> np.ndarray:
+    """Indices, among the second-order rows (:func:`second_order`), of the state rows."""
+    names = row_bounds(limits, 2)[2]
+    return np.flatnonzero([name in STATE_ROW_SLOPES for name in names])
+
+
+def state_row_slopes(co, limits: Limits):
+    """dQ/ds of every second-order row, zero except for the state rows (module docstring):
+    (m, r2) on a grid, a CasADi (r2, 1) for one symbolic s."""
+    sym = isinstance(co.A, ca.SX)
+    parts = []
+    for kind in (k for k in limits.kinds if k.order == 2):
+        if kind.name in STATE_ROW_SLOPES:
+            parts.append(STATE_ROW_SLOPES[kind.name](co, sym))
+        else:
+            size = kind.rows(limits.n)
+            parts.append(ca.SX.zeros(size) if sym else np.zeros((co.dq.shape[0], size)))
+    return _cat(parts, sym) if parts else ca.SX.zeros(0) if sym else np.zeros((co.dq.shape[0], 0))
 
 
 def row_bounds(limits: Limits, order: int) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:

@@ -20,6 +20,18 @@ vertex lies between the outer two, i.e. when ``|beta| <= k``, so at most at
 exact, and where the rows of an active arc sit), short of it by at most ``eps / 4``: within
 its rows, the parabola stays within ``1 + eps / 4 + c^2 / (1 + c)`` of the limit
 (tests/test_vertex_rows.py). "samples" keeps the plain samples.
+
+The state rows (joint velocity, tool speed: ``Q(s) sd^2``, functions of the state (s, sd)
+alone; :mod:`spctom_casadi.problem.constraints`) are not parabolas between the samples (a
+velocity arc's entry bulges 0.3 % over the limit where the three samples sit at it, twice
+what the parabola through them says), but their rate at a point is a function of that
+point's (s, sd, sdd), the same from both sides of a node. So under "vertex" each state row
+at a check point is ``z (1 + c)`` with ``c = (sqrt(D^2 + eps^2) - eps) / 3`` and D its
+change over the time between check points at its rate there (:func:`hull_rows`): where
+both ends' rows hold, the Bezier points ``z0 + D0 / 3`` and ``z1 - D1 / 3`` of the cubic
+Hermite between them are within ``1 + eps / 3 + c^2 / (1 + c)``, hence the cubic is (its
+error against the true row: ~3e-5 of the limit on the arms). Where a row rides its limit
+its rate is zero and the row is the sample.
 """
 
 from __future__ import annotations
@@ -37,6 +49,11 @@ BETWEEN = ("vertex", "samples")
 # iterations over the elbow cases, the arms and the robustness problems (726 / 716), 0.02
 # the elbow default the fewest (23 against 29).
 VERTEX_EPSILON = 0.02
+# The smoothing of |D| in the state rows' hull rows: short of |D| / 3 by at most eps / 3 =
+# 0.17 % of the limit. Measured on the UR5 / Panda benchmark (docs/speed.md, "Eighth round"):
+# 0.002 24 / 31 iterations, 0.005 26 / 29, 0.01 43 / 48.
+HULL_EPSILON = 0.005
+NO_STATE_ROWS = np.zeros(0, dtype=int)  # an NLP without state rows
 
 
 def interval_function(
@@ -46,6 +63,7 @@ def interval_function(
     fractions: np.ndarray,
     control: str = "linear",
     between: str = "vertex",
+    state: np.ndarray = NO_STATE_ROWS,
 ) -> ca.Function:
     """Defects and normalized row values of one interval (mapped over all N).
 
@@ -58,47 +76,84 @@ def interval_function(
     x0, x1 = ca.SX.sym("x0", nx), ca.SX.sym("x1", nx)
     u, h = ca.SX.sym("u"), ca.SX.sym("h")
     prm = [ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))]
-    rows = interval_rows(lambda _k, s: K(s), x0, x1, u, h, prm, fractions, control, between)
+    rows = interval_rows(lambda _k, s: K(s), x0, x1, u, h, prm, fractions, control, between, state)
     return ca.Function("interval", [x0, x1, u, h, *prm], list(rows))
 
 
-def interval_rows(coefficients, x0, x1, u, h, prm, fractions, control: str, between: str):
+def interval_rows(
+    coefficients, x0, x1, u, h, prm, fractions, control: str, between: str, state: np.ndarray
+):
     """One interval's defects, normalized second- and third-order rows (SX): the rows of
     :func:`limit_rows` on the values of :func:`point_rows` at each :func:`point_states`,
     with the row coefficients at point k from ``coefficients(k, s)`` (K2, K3)."""
     points = point_states(x0, u, h, fractions, control, between)
-    values = [point_rows(coefficients(k, y[0]), y, prm) for k, y in enumerate(points)]
-    second, third = [v[0] for v in values], [v[1] for v in values]
-    return (interval_defect(x0, x1, u, h, control), *limit_rows(second, third, control, between))
+    spacing = fractions[1] - fractions[0]
+    values = [
+        point_rows(coefficients(k, y[0]), y, prm, state, spacing) for k, y in enumerate(points)
+    ]
+    second, third, change = ([v[i] for v in values] for i in range(3))
+    rows = limit_rows(second, third, change, state, control, between)
+    return (interval_defect(x0, x1, u, h, control), *rows)
 
 
 def point_states(x0, u, h, fractions, control: str, between: str) -> list[ca.SX]:
-    """(s, sd, sdd, sddd) at each fraction of :func:`row_fractions` of the interval (the
-    pseudo-jerk u itself for the constant form)."""
+    """(s, sd, sdd, sddd, h) at each fraction of :func:`row_fractions` of the interval (the
+    pseudo-jerk u itself for the constant form; the step h, for the state rows' change)."""
     out = []
     for f in row_fractions(fractions, control, between):
         x = advance(x0, u, f * h)
-        out.append(ca.vertcat(*x[:3], x[3] if x0.numel() == 4 else u))
+        out.append(ca.vertcat(*x[:3], x[3] if x0.numel() == 4 else u, h))
     return out
 
 
-def point_rows(coefficients, y, prm) -> tuple[ca.SX, ca.SX]:
-    """The normalized second- and third-order rows at one point y = (s, sd, sdd, sddd) with
-    the row coefficients (K2, K3) there; ``prm``: the rows' mid-sums and ranges."""
+def point_rows(coefficients, y, prm, state: np.ndarray, spacing: float):
+    """At one point y = (s, sd, sdd, sddd, h) with the row coefficients (K2, K3) there: the
+    normalized second- and third-order rows, and the state rows' change over ``spacing``
+    of the interval at their rate there (:func:`state_row_change`); ``prm``: the rows'
+    mid-sums and ranges."""
     mid2, rng2, mid3, rng3 = prm
     v2, v3 = row_values(coefficients, y[0], y[1], y[2], y[3])
-    return (2 * v2 - mid2) / rng2, (2 * v3 - mid3) / rng3
+    change = state_row_change(coefficients[0], y, rng2, state, spacing)
+    return (2 * v2 - mid2) / rng2, (2 * v3 - mid3) / rng3, change
 
 
-def limit_rows(second: list, third: list, control: str, between: str) -> tuple[ca.SX, ca.SX]:
-    """The NLP's rows from the point values of :func:`point_rows`: the vertex rows (or
-    the samples), the second-order ones short of the interval's end (the next interval's
-    start row), and so the third-order ones of the linear form."""
+def state_row_change(K2, y, rng2, state: np.ndarray, spacing: float):
+    """The normalized state rows' rate at y = (s, sd, sdd, sddd, h) times the time
+    ``spacing * h`` between check points: ``2 (Q_s sd^2 + 2 Q sdd) sd / rng`` per row
+    (constraints.py's ``d/dt (Q sd^2)``), the cubic Hermite's slope in the fraction."""
+    if state.size == 0:
+        return ca.SX(0, 1)
+    i = state.tolist()
+    sd, sdd = y[1], y[2]
+    rate = (K2[i, 4] * sd**2 + 2 * K2[i, 1] * sdd) * sd
+    return 2 * spacing * y[4] * rate / rng2[i]
+
+
+def limit_rows(
+    second: list, third: list, change: list, state: np.ndarray, control: str, between: str
+) -> tuple[ca.SX, ca.SX]:
+    """The NLP's rows from the point values of :func:`point_rows`: the vertex rows and the
+    state rows' hull rows (or the samples), the second-order ones short of the interval's
+    end (the next interval's start row), and so the third-order ones of the linear form."""
     m = len(second) - (control != "linear" or between == "vertex")  # rows short of the end
     if between == "vertex":
-        second, third = vertex_rows(second), vertex_rows(third)
+        vertex = vertex_rows(second)
+        second = [hull_rows(*p, state) for p in zip(second, vertex, change, strict=True)]
+        third = vertex_rows(third)
     keep = third[:m] if control == "linear" else third
     return ca.vertcat(*second[:m]), ca.vertcat(*keep)
+
+
+def hull_rows(z, vertex, change, state: np.ndarray):
+    """The second-order rows at one point: the vertex row (:func:`vertex_rows`), except
+    for the state rows, ``z (1 + c)`` with ``c = (sqrt(D^2 + eps^2) - eps) / 3`` and D their
+    change over the spacing (:func:`state_row_change`; module docstring)."""
+    if state.size == 0:
+        return vertex
+    c = (ca.sqrt(change**2 + HULL_EPSILON**2) - HULL_EPSILON) / 3
+    out = ca.SX(vertex)
+    out[state.tolist()] = z[state.tolist()] * (1 + c)
+    return out
 
 
 def interval_defect(x0, x1, u, h, control: str):
@@ -174,9 +229,9 @@ def advance(x, u, tau) -> list:
 
 
 def row_matrices(v, live, rows) -> tuple:
-    """(K2, K3) of r2 x 4 and r3 x 6 row coefficients from the values ``v`` of the live
+    """(K2, K3) of r2 x 5 and r3 x 6 row coefficients from the values ``v`` of the live
     outputs (the others are zero): the layout of :func:`.transcription.coefficient_data`."""
     r2, r3 = rows
-    full = ca.SX.zeros(4 * r2 + 6 * r3)
+    full = ca.SX.zeros(5 * r2 + 6 * r3)
     full[np.asarray(live).tolist()] = v
-    return ca.reshape(full[: 4 * r2], 4, r2).T, ca.reshape(full[4 * r2 :], 6, r3).T
+    return ca.reshape(full[: 5 * r2], 5, r2).T, ca.reshape(full[5 * r2 :], 6, r3).T

@@ -68,6 +68,7 @@ class NlpShape:
     columns: tuple[np.ndarray, np.ndarray, np.ndarray]
     first_limit_row: int
     between: str = "vertex"
+    state: tuple[int, ...] = ()  # the state rows among the second-order ones (intervals.py)
 
     @property
     def nx(self) -> int:
@@ -110,16 +111,22 @@ class IntervalDerivatives:
         x0, x1, u, h, prm, scale, kd, s_bar = self._symbols()
         z = ca.vertcat(x0, u, h)  # the next node x1 enters linearly (its defect)
         y_of_z = point_states(x0, u, h, sh.fractions, sh.control, sh.between)
-        ys = [ca.SX.sym(f"y{k}", 4) for k in range(len(y_of_z))]
+        ys = [ca.SX.sym(f"y{k}", y.numel()) for k, y in enumerate(y_of_z)]
+        state, spacing = np.asarray(sh.state, dtype=int), sh.fractions[1] - sh.fractions[0]
         Z = []
         for k, y in enumerate(ys):
             co = taylor_coefficients(kd[:, k], s_bar[k], y[0], sh.live, sh.rows)
-            Z.append(ca.vertcat(*point_rows(co, y, prm)))
-        r2, r = sh.rows[0], Z[0].numel()
+            Z.append(ca.vertcat(*point_rows(co, y, prm, state, spacing)))
+        (r2, r3), r = sh.rows, Z[0].numel()
         Zs = ca.SX.sym("Z", r * len(Z))
         parts = ca.vertsplit(Zs, list(range(0, Zs.numel() + 1, r)))
         second, third = limit_rows(
-            [q[:r2] for q in parts], [q[r2:] for q in parts], sh.control, sh.between
+            [q[:r2] for q in parts],
+            [q[r2 : r2 + r3] for q in parts],
+            [q[r2 + r3 :] for q in parts],
+            state,
+            sh.control,
+            sh.between,
         )
         defect = interval_defect(x0, x1, u, h, sh.control)
         lam = [ca.SX.sym(n, e.numel()) for n, e in (("ld", defect), ("l2", second), ("l3", third))]
@@ -265,7 +272,8 @@ def _through_points(rows, lam, Zs, Z, ys, y_of_z, z) -> tuple[ca.SX, ca.SX]:
     y, y_z = ca.vertcat(*ys), ca.vertcat(*y_of_z)
     J_y, G = ca.jacobian(y_z, z), ca.SX.sym("g", y.numel())
     hess = ca.mtimes([J_y.T, ca.mtimes([J_Z.T, H_R, J_Z]) + ca.diagcat(*point_hessians), J_y])
-    hess += ca.substitute(ca.hessian(ca.dot(G, y_z), z)[0], G, ca.mtimes(J_Z.T, w))
+    # dense: a state component no row reads (the step h without state rows) is a zero
+    hess += ca.substitute(ca.hessian(ca.dot(G, y_z), z)[0], G, ca.densify(ca.mtimes(J_Z.T, w)))
     rows_z = ca.mtimes([ca.jacobian(rows, Zs), J_Z, J_y])
     # back from the intermediate symbols: Z at the points' states, the states at z
     hess, rows_z = ca.substitute([hess, rows_z], [Zs], [ca.vertcat(*Z)])

@@ -69,6 +69,8 @@ from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.constraints import (
     second_order,
     second_order_bounds,
+    state_row_slopes,
+    state_rows,
     third_order,
     third_order_bounds,
 )
@@ -86,6 +88,7 @@ from spctom_casadi.solvers.certify import (
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.intervals import (
     BETWEEN,
+    NO_STATE_ROWS,
     STATES,
     end_rows_function,
     interval_function,
@@ -202,10 +205,10 @@ WARM_OPTIONS = {
 def coefficient_function(
     dyn: PathDynamics, limits: Limits, kind: str = "spline", knots: int = 2001
 ) -> ca.Function:
-    """s -> (K2, K3): the coefficients of every second-order row (r2 x 4: P, Q, R, S) and
-    third-order row (r3 x 6: a, b, c, d, e, f) of :mod:`spctom_casadi.problem.constraints` for the
-    kinds of
-    limit in ``limits``; the exact Function, or its cubic B-spline on ``knots``.
+    """s -> (K2, K3): the coefficients of every second-order row (r2 x 5: P, Q, R, S and
+    the state rows' dQ/ds) and third-order row (r3 x 6: a, b, c, d, e, f) of
+    :mod:`spctom_casadi.problem.constraints` for the kinds of limit in ``limits``; the exact
+    Function, or its cubic B-spline on ``knots``.
 
     Decision: the default is the spline through the exact values on a fine grid. The exact
     Function differentiated twice inside every Ipopt iteration costs several times more per
@@ -258,9 +261,10 @@ def spline_function(grid, values, live, rows, spline: ca.Function | None = None)
 
 
 def _row_matrices(co, limits: Limits, stack):
-    """The row coefficients side by side: (..., r2, 4) and (..., r3, 6)."""
+    """The row coefficients side by side: (..., r2, 5) (P, Q, R, S and the state rows' dQ/ds)
+    and (..., r3, 6)."""
     r2, r3 = second_order(co, limits), third_order(co, limits)
-    return stack(*r2.coeffs), stack(*r3.coeffs)
+    return stack(*r2.coeffs, state_row_slopes(co, limits)), stack(*r3.coeffs)
 
 
 @dataclass
@@ -313,13 +317,14 @@ class Transcription:
         nodes; measured, slower).
 
         ``between``: how the interior check points' rows bound a limit between the samples
-        (:mod:`.intervals`): "vertex" bounds the parabola through the samples, so that the
-        plan rarely needs a back-off re-solve; "samples" the plain samples (before issue
-        13's seventh round: docs/speed.md). The default (None) is "vertex" with one check
-        point and "samples" with any other number: with none there is nothing between the
-        samples to bound, and with 2 or 3 the denser samples catch the bulges themselves
-        while the vertex rows' overlapping triples cost Ipopt iterations (elbow default: 92
-        and 52 against 28 and 39).
+        (:mod:`.intervals`): "vertex" bounds the parabola through the samples, and the
+        cubic Hermite through a state row's (joint velocity, tool speed) values and rates,
+        so that the plan rarely needs a back-off re-solve; "samples" the plain samples
+        (before issue 13's seventh round: docs/speed.md). The default (None) is "vertex"
+        with one check point and "samples" with any other number: with none there is
+        nothing between the samples to bound, and with 2 or 3 the denser samples catch the
+        bulges themselves while the vertex rows' overlapping triples cost Ipopt iterations
+        (elbow default: 92 and 52 against 28 and 39).
 
         ``ipopt_options`` go to casadi.nlpsol (e.g. ``{"expand": True}`` trades a build
         time growing with N for ~1.5x faster iterations; benchmarks/bench_ipopt.py).
@@ -346,11 +351,13 @@ class Transcription:
         self._local = (None, np.zeros(intervals))  # the last limits, their interval margins
         self.kinds = _kinds(self.template)
         self._fractions = fractions
+        # the state rows get hull rows between the check points (intervals.py)
+        self._state = state_rows(self.template) if between == "vertex" else NO_STATE_ROWS
         if coefficients == "spline":
             self._data = data = coefficient_data(dynamics, self.template)
             self._r = data[3]
             self._coefficients = lambda: spline_function(*data, spline=self._spline)
-            key_code = _data_digest(data, fractions, control, between)
+            key_code = _data_digest(data, fractions, control, between, self._state)
         else:
             K, self._data = coefficient_function(dynamics, self.template, coefficients), None
             self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
@@ -387,7 +394,9 @@ class Transcription:
     @functools.cached_property
     def _interval(self) -> ca.Function:
         r2, r3 = self._r
-        return interval_function(self._K, r2, r3, self._fractions, self.control, self.between)
+        return interval_function(
+            self._K, r2, r3, self._fractions, self.control, self.between, self._state
+        )
 
     @property
     def symbols(self) -> NlpSymbols:
@@ -431,6 +440,7 @@ class Transcription:
             columns,
             self._ng[0],
             self.between,
+            tuple(self._state.tolist()),
         )
         H, X, U = self.layout.split(w)
         prm, scale = self._row_parameters(p)
@@ -658,13 +668,14 @@ def _local_margins(local: np.ndarray, margin: float, ratios: np.ndarray, toleran
     return out
 
 
-def _data_digest(data, fractions: np.ndarray, control: str, between: str) -> str:
+def _data_digest(data, fractions: np.ndarray, control: str, between: str, state) -> str:
     """A hash of what defines the interval code besides this module's source (in the
     description): the spline's knots, values and live outputs, the row counts, the check
-    points' fractions, the control's form and the rows between them. As the serialized
-    interval Function would, without building it."""
+    points' fractions, the control's form, the rows between them and which are state rows.
+    As the serialized interval Function would, without building it."""
     grid, values, live, rows = data
-    digest = hashlib.sha256(repr((rows, values.shape, control, between)).encode())
+    key = (rows, values.shape, control, between, tuple(np.asarray(state).tolist()))
+    digest = hashlib.sha256(repr(key).encode())
     for array in (grid, values, live, fractions):
         digest.update(np.ascontiguousarray(array).tobytes())
     return digest.hexdigest()
