@@ -32,6 +32,9 @@ denser, and independently of the path coefficients); totals at the end.
 without the midpoint torque rows. ``--variants "between samples"``: the rows between the
 check points as plain samples (the default before the seventh round), and ``"vertex eps
 0.01"`` (0.015, 0.03): the vertex rows with another smoothing (intervals.VERTEX_EPSILON).
+``"no hull rows"``: the state rows (joint velocity, tool speed) as vertex rows (the default
+before the eighth round), and ``"hull eps 0.002"`` (0.01): their hull rows with another
+smoothing (intervals.HULL_EPSILON).
 ``--ipopt-cost --arms UR5,Panda``: the same on issue 13's arm plans (``bench_speed.py``'s
 set-up, compiled code, ``[bench]`` extra needed), cold from the stretched quintic.
 (``fast_step_computation no`` is the default before the fifth round; docs/speed.md's
@@ -53,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 import spctom_casadi as sc
-from spctom_casadi.solvers import intervals
+from spctom_casadi.solvers import intervals, transcription
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.intervals import end_rows_function
 from spctom_casadi.solvers.quintic import quintic_trajectory
@@ -279,18 +282,20 @@ class StartTorqueRows(TimedTranscription):
         return ca.vec(defect), torque, jerk
 
 
-def vertex_epsilon(eps: float):
-    """The default NLP with another smoothing of the vertex rows (intervals.VERTEX_EPSILON)."""
+def patched(module, name: str, value):
+    """The default NLP built with ``module.name`` set to ``value`` (e.g. another smoothing
+    of the vertex rows, intervals.VERTEX_EPSILON)."""
 
-    class VertexEpsilon(TimedTranscription):
+    class Patched(TimedTranscription):
         def __init__(self, *args, **kwargs) -> None:
-            default, intervals.VERTEX_EPSILON = intervals.VERTEX_EPSILON, eps
+            default = getattr(module, name)
+            setattr(module, name, value)
             try:  # the rows are built (SX) inside the constructor
                 super().__init__(*args, **kwargs)
             finally:
-                intervals.VERTEX_EPSILON = default
+                setattr(module, name, default)
 
-    return VertexEpsilon
+    return Patched
 
 
 class SampleRows(TimedTranscription):
@@ -304,7 +309,13 @@ class SampleRows(TimedTranscription):
 ROW_VARIANTS = {
     "torque rows at the interval starts only": StartTorqueRows,
     "between samples": SampleRows,
-    **{f"vertex eps {eps}": vertex_epsilon(eps) for eps in (0.01, 0.015, 0.03)},
+    **{
+        f"vertex eps {eps}": patched(intervals, "VERTEX_EPSILON", eps)
+        for eps in (0.01, 0.015, 0.03)
+    },
+    # the state rows (joint velocity, tool speed) as vertex rows, as before the eighth round
+    "no hull rows": patched(transcription, "state_rows", lambda _limits: intervals.NO_STATE_ROWS),
+    **{f"hull eps {eps}": patched(intervals, "HULL_EPSILON", eps) for eps in (0.002, 0.01)},
 }
 
 

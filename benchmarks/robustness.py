@@ -5,7 +5,8 @@ independently of it (:mod:`spctom_casadi.analysis.recheck`): joint motion from t
 positions only, differenced in time, torques by the robot's inverse dynamics on q(t).
 
 Problems: the thesis cases at tight and loose limits, random smooth joint-space paths on
-the three robots (elbow, SCORBOT, the UR5-like URDF of the tests), a near-singular pass by
+the three robots (elbow, SCORBOT, the UR5-like URDF of the tests; on the UR5 also with joint
+speed limits of 1 rad/s), a near-singular pass by
 the elbow's base axis, the circle that touches the workspace boundary, and a statically
 infeasible case (torque limits below gravity) that must fail cleanly.
 
@@ -71,7 +72,10 @@ def _thesis(path: str, limits: str, scale: float = 1.0):
     return build
 
 
-def _random_joint_path(robot_name: str, seed: int, spread: float = 0.6):
+def _random_joint_path(robot_name: str, seed: int, spread: float = 0.6, velocity=None):
+    """Through 4 random waypoints about a nominal pose, torque rates of 10 x the torque
+    limits per second, and with ``velocity`` every joint's speed limit [rad/s]."""
+
     def build():
         robot = load_robot(UR5 if robot_name == "ur5" else robot_name)
         rng = np.random.default_rng(seed)
@@ -83,7 +87,10 @@ def _random_joint_path(robot_name: str, seed: int, spread: float = 0.6):
         waypoints = np.asarray(nominal) + spread * rng.standard_normal((4, robot.n))
         path = waypoint_path(f"random-{robot_name}-{seed}", waypoints)
         torque = robot.limits.effort if robot_name == "ur5" else load_limits(robot_name).torque_max
-        return PathDynamics(robot, path), Limits.symmetric(torque, 10 * torque, name="10x")
+        limits = Limits.symmetric(torque, 10 * torque, name="10x")
+        if velocity is not None:
+            limits = limits.with_joint_limits(velocity=np.full(robot.n, velocity))
+        return PathDynamics(robot, path), limits
 
     return build
 
@@ -119,6 +126,10 @@ def problems(quick: bool = False) -> list[Problem]:
     seeds = range(1) if quick else range(3)
     robots = ("elbow", "scorbot") if quick or not UR5.exists() else ("elbow", "scorbot", "ur5")
     probs += [Problem(f"random-{r}-{k}", _random_joint_path(r, k)) for r in robots for k in seeds]
+    if "ur5" in robots:  # joint speeds of 1 rad/s, active on every path (the state rows)
+        probs += [
+            Problem(f"random-ur5-v1-{k}", _random_joint_path("ur5", k, velocity=1.0)) for k in seeds
+        ]
     return probs[2:] if quick else probs
 
 
