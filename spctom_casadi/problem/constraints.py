@@ -136,7 +136,9 @@ def state_row_slopes(co, limits: Limits):
         else:
             size = kind.rows(limits.n)
             parts.append(ca.SX.zeros(size) if sym else np.zeros((co.dq.shape[0], size)))
-    return _cat(parts, sym) if parts else ca.SX.zeros(0) if sym else np.zeros((co.dq.shape[0], 0))
+    if not parts:
+        return ca.SX.zeros(0) if sym else np.zeros((co.dq.shape[0], 0))
+    return _cat(parts, sym)
 
 
 def row_bounds(limits: Limits, order: int) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
