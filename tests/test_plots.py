@@ -184,6 +184,21 @@ def test_summary_of_a_jerk_limited_plan(quintic):
     assert all(w in title for w in ("quintic", "elbow", "parabolic", "medium"))
 
 
+def test_the_summary_title_fits_the_figure(pd_parabolic, medium):
+    # every kind of limit in the title (a 6-axis arm's run to ~200 characters): the title is
+    # wrapped so that its drawn extent stays within the figure, not clipped at both sides
+    joint = np.ones(3)
+    limits = medium.with_joint_limits(
+        velocity=3.15 * joint, acceleration=25 * joint, jerk=100 * joint
+    )
+    fig = plots.summary(solve_quintic(pd_parabolic, limits, duration=QUINTIC_T, intervals=50))
+    fig.canvas.draw()
+    title = fig.get_suptitle()
+    assert len(title) > 200  # long enough to overflow one line
+    extent = fig._suptitle.get_window_extent(fig.canvas.get_renderer())
+    assert extent.x0 >= 0 and extent.x1 <= fig.bbox.x1
+
+
 def test_summary_of_a_pctom(pctom, medium):
     fig = plots.summary(pctom)
     assert len(fig.axes) == 4 and fig.axes[3].get_yscale() == "symlog"  # no jerk limits

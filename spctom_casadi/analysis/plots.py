@@ -20,6 +20,7 @@ tracking 4.21.
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path as FsPath
 
@@ -107,6 +108,11 @@ def _fmt(lo: np.ndarray, hi: np.ndarray, unit: str) -> str:
 
 def _bounds(lim: Limits, kind: str) -> tuple[np.ndarray, np.ndarray]:
     return KIND[PLOT_KIND.get(kind, kind)].bounds(lim)
+
+
+# Characters per line of the summary's title: a "large" title fits ~160 on its 15 inches
+# (a 6-axis arm's limits with joint velocities and tool speed run to ~200)
+TITLE_WIDTH = 120
 
 
 def limits_text(lim: Limits) -> str:
@@ -383,7 +389,7 @@ def summary(traj: Trajectory, *, jerk_limits: Limits | None = None) -> Figure:
     c = traj.check_result or traj.check()
     jerk = "no jerk limits" if c.max_jerk_ratio is None else f"jerk {c.max_jerk_ratio:.3f}"
     worst = f"worst ratios: torque {c.max_torque_ratio:.3f}, {jerk}"
-    head = f"{traj.method}: {_case([traj])}, limits {limits_text(lim)}"
+    head = textwrap.fill(f"{traj.method}: {_case([traj])}, limits {limits_text(lim)}", TITLE_WIDTH)
     fig.suptitle(f"{head}\nmotion time {traj.motion_time:.4f} s; {worst}", fontsize="large")
     return fig
 
