@@ -51,7 +51,8 @@ BETWEEN = ("vertex", "samples")
 VERTEX_EPSILON = 0.02
 # The smoothing of |D| in the state rows' hull rows: short of |D| / 3 by at most eps / 3 =
 # 0.17 % of the limit. Measured on the UR5 / Panda benchmark (docs/speed.md, "Eighth round"):
-# 0.002 24 / 31 iterations, 0.005 26 / 29, 0.01 43 / 48.
+# 0.002 24 / 31 iterations, 0.005 26 / 29, 0.01 43 / 48; over 16 velocity-limited arm
+# cases 0.002 / 0.003 / 0.005 / 0.0075 597 / 589 / 558 / 570 (the vertex rows 635).
 HULL_EPSILON = 0.005
 NO_STATE_ROWS = np.zeros(0, dtype=int)  # an NLP without state rows
 
