@@ -175,7 +175,7 @@ def arm_first_plans(arm_dynamics):
     velocities, torque rates of 10 x effort per second): the first solve (N = 200, a 2 %
     tolerance keeps the local back-off from re-solving) with the hull rows for the joint
     velocities, and with the vertex rows instead (no state rows)."""
-    name, dyn = arm_dynamics
+    _, dyn = arm_dynamics
     torque = dyn.robot.limits.planning_limits()
     limits = sc.Limits(
         torque.torque_min,
@@ -185,16 +185,15 @@ def arm_first_plans(arm_dynamics):
         velocity_max=torque.velocity_max,
     )
     guess = stretch_to_limits(dyn, limits)
-    plans = {}
-    for hull in (True, False):
-        with pytest.MonkeyPatch.context() as mp:
-            if not hull:
-                mp.setattr(transcription, "state_rows", lambda _limits: intervals.NO_STATE_ROWS)
-            tr = Transcription(dyn, 200, limits=limits, compile=False)
-            plans[hull] = tr.solve(limits, guess, tolerance=0.02)
-            if not hull:  # and certified, with the local back-off re-solves it needs
-                plans["vertex certified"] = tr.solve(limits, guess)
-    return name, plans
+    tr = Transcription(dyn, 200, limits=limits, compile=False)
+    plans = {"hull": tr.solve(limits, guess, tolerance=0.02)}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(transcription, "state_rows", lambda _limits: intervals.NO_STATE_ROWS)
+        tr = Transcription(dyn, 200, limits=limits, compile=False)
+    plans["vertex"] = tr.solve(limits, guess, tolerance=0.02)
+    # and certified, with the local back-off re-solves it needs
+    plans["vertex certified"] = tr.solve(limits, guess)
+    return plans
 
 
 def _velocity_worst(plan) -> float:
@@ -207,9 +206,8 @@ def test_the_hull_rows_keep_the_joint_velocities_within_their_limits(arm_first_p
     # (Panda), so each needed a back-off re-solve; with the hull rows the plan stays within
     # the hull bound eps / 3 and within the certificate's tolerance of 0.1 %, where the
     # cubic Hermite's own error is ~3e-5.
-    name, plans = arm_first_plans
-    assert _velocity_worst(plans[True]) <= 1 + TOLERANCE
-    assert _velocity_worst(plans[False]) > 1 + TOLERANCE
+    assert _velocity_worst(arm_first_plans["hull"]) <= 1 + TOLERANCE
+    assert _velocity_worst(arm_first_plans["vertex"]) > 1 + TOLERANCE
 
 
 def test_the_hull_rows_cost_no_motion_time(arm_first_plans):
@@ -217,7 +215,5 @@ def test_the_hull_rows_cost_no_motion_time(arm_first_plans):
     # (measured: T -1.8e-5 UR5, -2.8e-5 Panda): the hull plan, certified as it is, is not
     # slower than the vertex rows' certified plan, to the two solves' agreement
     # (transcription.SAME_OPTIMUM)
-    name, plans = arm_first_plans
-    assert plans[True].certified().motion_time <= plans["vertex certified"].motion_time * (
-        1 + SAME_OPTIMUM
-    )
+    hull, vertex = arm_first_plans["hull"], arm_first_plans["vertex certified"]
+    assert hull.certified().motion_time <= vertex.motion_time * (1 + SAME_OPTIMUM)
