@@ -340,14 +340,22 @@ def alternate(dyn, limits, variants_: list[str], repeat: int, compile, label: st
     for _ in range(repeat):
         for v, tr in trs.items():
             tr.cost = np.zeros(3)
-            t0 = time.perf_counter()
-            try:
-                traj = tr.solve(limits, guess)
-            except sc.PlanningError as err:
-                print(f"  {label}: {v}: {err.status.value}: {err}")
-                continue
-            runs[v].append((time.perf_counter() - t0, tr.cost.copy(), traj))
+            seconds, traj = timed_solve(tr, limits, guess, f"{label}: {v}:")
+            if traj is not None:
+                runs[v].append((seconds, tr.cost.copy(), traj))
     return runs, trs["default"]._cold_code
+
+
+def timed_solve(tr, limits, guess, label: str):
+    """(wall seconds, the plan) of one solve; a failure is printed after ``label`` and gives
+    no plan."""
+    t0 = time.perf_counter()
+    try:
+        traj = tr.solve(limits, guess)
+    except sc.PlanningError as err:
+        print(f"  {label} {err.status.value}: {err}")
+        return time.perf_counter() - t0, None
+    return time.perf_counter() - t0, traj
 
 
 def arms_cost(names: str, variants_: list[str], repeat: int) -> None:
@@ -460,17 +468,14 @@ def main() -> None:
         for name, cls, kwargs, guess in variants(dyn, limits, args.control):
             kwargs = {"control": args.control} | kwargs
             tr = cls(dyn, args.intervals, limits=limits, compile=False, **kwargs)
-            t0 = time.perf_counter()
-            try:
-                traj = tr.solve(limits, guess)
-            except sc.PlanningError as err:
-                print(f"  {name:45s} {err.status.value}: {err}")
+            seconds, traj = timed_solve(tr, limits, guess, f"{name:45s}")
+            if traj is None:
                 continue
             info = traj.info
             print(
                 f"  {name:45s} T = {traj.motion_time:.8f}  {info.ipopt_iterations:4d} it. "
                 f"{info.backoffs} back-off  worst {traj.check_result.worst:.5f}  "
-                f"{time.perf_counter() - t0:6.2f} s",
+                f"{seconds:6.2f} s",
                 flush=True,
             )
 
