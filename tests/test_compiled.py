@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 import spctom_casadi as sc
-from spctom_casadi.solvers import compiled, intervals, nlp_derivatives, transcription
+from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.problem.dynamics import FIELDS
+from spctom_casadi.solvers import compiled, intervals, nlp_derivatives, pieces
 from spctom_casadi.solvers.quintic import stretch_to_limits
 from spctom_casadi.solvers.transcription import SAME_OPTIMUM, Transcription
 
@@ -90,26 +92,59 @@ def test_without_a_compiler_it_says_so_once_and_solves(cache, problem, monkeypat
 
 def test_the_key_follows_what_defines_the_code(problem):
     robot, path, dyn, limits, _ = problem
-    f = dyn._numeric
-    other = sc.PathDynamics(robot, sc.load_path("circular"), compile=False)._numeric
+    f = dyn.function  # a Function that holds a path's data
+    other = sc.PathDynamics(robot, sc.load_path("circular"), compile=False).function
     k = compiled.library_key("x", f)
     assert k == compiled.library_key("x", f)
     assert k != compiled.library_key("y", f)  # e.g. another N or limit kinds
     assert k != compiled.library_key("x", other)  # another path, same description
 
 
-def test_the_nlp_key_follows_the_path_data_not_only_its_name(cache, problem):
-    # The NLP's key hashes the coefficient data instead of the serialized interval Function
-    # (so that a cached library loads without building the CasADi graph): two paths of one
-    # name, robot and grid must still get two libraries, and the same path the same one.
-    robot, path, _, limits, _ = problem
+def test_one_library_of_nlp_pieces_serves_every_path_and_grid_of_a_shape(cache, problem):
+    # The NLP's compiled code holds neither the path nor N (solvers/pieces.py): the elbow's
+    # parabolic and circular paths under the same limit kinds are one shape, one key, at
+    # any grid; the path reaches the code as its coefficient table.
+    robot, path, dyn, limits, _ = problem
+    circular = sc.PathDynamics(robot, sc.load_path("circular"), compile=False)
+    keys = {
+        Transcription(d, N, limits=limits, compile=False)._source.key
+        for d in (dyn, circular)
+        for N in (20, 60)
+    }
+    assert len(keys) == 1
 
-    def key(position) -> str:
-        dyn = sc.PathDynamics(robot, sc.Path("same", position), compile=False)
-        return Transcription(dyn, 20, limits=limits)._source.key
 
-    assert key(path.position) == key(path.position)
-    assert key(path.position) != key(lambda s: 0.99 * path.position(s))
+@needs_cc
+def test_a_new_path_plans_compiled_from_its_first_run(cache, problem):
+    # The pieces compiled for one path (compile=True), a path never planned before loads
+    # them ("auto") and gets the virtual machine's answer; no second library is written.
+    robot, path, dyn, limits, guess = problem
+    Transcription(dyn, 40, limits=limits, compile=True)
+    circular = sc.PathDynamics(robot, sc.load_path("circular"), compile=False)
+    start = stretch_to_limits(circular, limits)
+    new = Transcription(circular, 40, limits=limits).solve(limits, start)
+    vm = Transcription(circular, 40, limits=limits, compile=False).solve(limits, start)
+    assert (new.info.nlp_code, vm.info.nlp_code) == ("compiled", "virtual machine")
+    # the same NLP in C: only round-off, through where Ipopt stops, separates them
+    assert new.motion_time == pytest.approx(vm.motion_time, rel=SAME_OPTIMUM)
+    assert len(list(cache.glob("pieces_*.so"))) == 1
+
+
+@needs_cc
+def test_nlps_of_two_paths_alive_at_once_read_their_own_tables(cache, problem):
+    # Each NLP's coefficient table sits in its own slot of the shared library: solves of two
+    # paths, interleaved, give each path's own optimum (a shared slot would plan one path
+    # on the other's coefficients).
+    robot, path, dyn, limits, guess = problem
+    circular = sc.PathDynamics(robot, sc.load_path("circular"), compile=False)
+    start = stretch_to_limits(circular, limits)
+    a = Transcription(dyn, 30, limits=limits, compile=True)
+    b = Transcription(circular, 30, limits=limits, compile=True)
+    first_a, first_b, again_a = a.solve(limits, guess), b.solve(limits, start), a.solve(limits)
+    ref_b = Transcription(circular, 30, limits=limits, compile=False).solve(limits, start)
+    assert first_b.motion_time == pytest.approx(ref_b.motion_time, rel=SAME_OPTIMUM)
+    assert again_a.motion_time == pytest.approx(first_a.motion_time, rel=SAME_OPTIMUM)
+    assert abs(first_a.motion_time / first_b.motion_time - 1) > 0.05  # two distinct paths
 
 
 @pytest.mark.parametrize(
@@ -119,28 +154,33 @@ def test_the_nlp_key_follows_the_nlp_s_forms(cache, problem, option, forms):
     # the linear and the constant pseudo-jerk, the vertex rows and the plain samples between
     # the check points are different NLPs: two libraries each (the first form the default)
     _, _, dyn, limits, _ = problem
-    keys = {f: Transcription(dyn, 20, limits=limits, **{option: f})._source.key for f in forms}
+
+    def key(**form) -> str:  # the key is known without compiling anything
+        return Transcription(dyn, 20, limits=limits, compile=False, **form)._source.key
+
+    keys = {f: key(**{option: f}) for f in forms}
     assert None not in keys.values() and keys[forms[0]] != keys[forms[1]]
-    assert Transcription(dyn, 20, limits=limits)._source.key == keys[forms[0]]
+    assert key() == keys[forms[0]]
 
 
-@pytest.mark.parametrize("module", [transcription, intervals, nlp_derivatives])
+@pytest.mark.parametrize("module", [pieces, intervals, nlp_derivatives])
 def test_the_nlp_key_follows_every_module_that_writes_the_nlp(cache, problem, monkeypatch, module):
-    # The generated C comes from the transcription, its interval expressions and its
-    # derivative assembly: an edit to any of them must give a new library (a stale one, with
-    # the derivative Functions of the old code, once failed to load under new names).
+    # The generated C comes from the interval expressions, their derivative assembly and the
+    # pieces' own C (the coefficient lookup): an edit to any of them must give a new library
+    # (a stale one, with the derivative Functions of the old code, once failed to load under
+    # new names).
     _, _, dyn, limits, _ = problem
-    before = Transcription(dyn, 20, limits=limits)._source.key
+    before = Transcription(dyn, 20, limits=limits, compile=False)._source.key
     source = FsPath(module.__file__).read_bytes()
     real = FsPath.read_bytes
     edited = lambda self: source + b"# edit" if self == FsPath(module.__file__) else real(self)  # noqa: E731
     monkeypatch.setattr(FsPath, "read_bytes", edited)
-    transcription._source_hash.cache_clear()
+    pieces._source_hash.cache_clear()
     try:
-        assert Transcription(dyn, 20, limits=limits)._source.key != before
+        assert Transcription(dyn, 20, limits=limits, compile=False)._source.key != before
     finally:
         monkeypatch.undo()
-        transcription._source_hash.cache_clear()
+        pieces._source_hash.cache_clear()
 
 
 def test_bad_mode_is_refused(problem):
@@ -189,25 +229,49 @@ def test_two_processes_building_the_same_library_at_once(cache):
 
 
 @needs_cc
-def test_auto_compiles_what_is_used_twice_in_the_background(cache, problem, monkeypatch):
-    robot, path, _, limits, guess = problem
+def test_auto_compiles_the_robot_on_its_first_use_in_the_background(cache, problem, monkeypatch):
+    # the robot stage's library serves every path of the robot: worth gcc at the first use
+    robot, path, _, _, _ = problem
     builds = []
 
-    def spy(functions, key, background):
+    def spy(functions, key, background, **source):
         builds.append(background)
-        return build(functions, key, background)
+        return build(functions, key, background, **source)
 
     build = compiled.build_library
     monkeypatch.setattr(compiled, "build_library", spy)
-    first = sc.PathDynamics(robot, path)  # "auto": nothing cached, the VM now
-    assert first.code == "virtual machine" and builds == []  # a one-off: no gcc
-    again = sc.PathDynamics(robot, path)  # seen before: the VM now, gcc in the background
-    assert again.code == "virtual machine" and builds == [True]
+    first = sc.PathDynamics(robot, path)  # "auto": nothing cached, the VM now, gcc started
+    assert first.code == "virtual machine" and builds == [True]
+    again = sc.PathDynamics(robot, path)  # compiling (or done): not started a second time
+    assert builds == [True]
     deadline = time.monotonic() + 300  # a detached gcc on a loaded 2-core machine
-    while not list(cache.glob("dyn_*.so")) and time.monotonic() < deadline:
+    while not list(cache.glob("robot_*.so")) and time.monotonic() < deadline:
         time.sleep(0.5)
-    second = sc.PathDynamics(robot, path)
-    assert second.code == "compiled"
+    other = sc.PathDynamics(robot, sc.load_path("circular"))  # another path, same robot
+    assert other.code == "compiled" and builds == [True]
     s = np.linspace(0.0, 1.0, 101)
-    assert np.allclose(first.evaluate(s).c, second.evaluate(s).c, rtol=1e-12, atol=1e-12)
-    assert not list(cache.glob(".*.so"))  # no temporary file left
+    assert np.allclose(first.evaluate(s).c, again.evaluate(s).c, rtol=1e-12, atol=1e-12)
+    assert len(list(cache.glob("*.so"))) == 1 and not list(cache.glob(".*.so"))
+
+
+@needs_cc
+def test_one_library_serves_every_path_of_a_robot(cache):
+    # The compiled robot stage holds no path data: two waypoint paths of one arm load one
+    # library, and its numbers are the virtual machine's.
+    robot = sc.load_robot(FsPath(__file__).parent / "data" / "ur5.urdf")
+    rng = np.random.default_rng(13)
+    s = np.linspace(0.0, 1.0, 1001)
+    for k in range(2):
+        path = waypoint_path(f"random_{k}", rng.uniform(-2.5, 2.5, (4, robot.n)))
+        vm = sc.PathDynamics(robot, path, compile=False, check_position_limits=False)
+        fast = sc.PathDynamics(robot, path, compile=True, check_position_limits=False)
+        assert (vm.code, fast.code) == ("virtual machine", "compiled")
+        a, b = vm.evaluate(s), fast.evaluate(s)
+        for name in (*FIELDS, "dr", "ddr"):
+            # the same operations in C, but for a multiply and an add that gcc may fuse (one
+            # rounding less, ~1e-16 relative): 1e-12 of each field's largest value
+            scale = np.max(np.abs(getattr(a, name)))
+            assert np.max(np.abs(getattr(a, name) - getattr(b, name))) <= 1e-12 * scale, name
+        libraries = sorted(p.name for p in cache.glob("*.so"))
+        assert len(libraries) == 1 and libraries[0].startswith("robot_ur5_"), libraries
+    assert np.max(np.abs(a.A)) > 0.1  # real coefficients compared

@@ -1,6 +1,7 @@
 """PathDynamics: every coefficient against a finite difference of what it differentiates, the
-torque and jerk equations (2.31-2.41) against an independent route through time, and a robot
-written in Python."""
+torque and jerk equations (2.31-2.41) against an independent route through time, a robot
+written in Python, and the two-stage numeric evaluation (path stage, robot stage) against the
+one symbolic Function of s."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from spctom_casadi import Path, PathDynamics, Robot
+from spctom_casadi import Friction, Path, PathDynamics, Robot
+from spctom_casadi.model.joint_path import PiecewisePath, hermite_path, waypoint_path
+from spctom_casadi.problem.dynamics import FIELDS
 
 EPS = np.finfo(float).eps
 H = 1e-5  # FD step: truncation ~1e-11 |f'''|, roundoff ~1e-11 |f|: both well below the signal
@@ -213,3 +216,76 @@ def test_cartesian_path_on_a_robot_without_ik_is_a_clear_error():
     line = Path("line", lambda s: ca.vertcat(s, 0, 0))
     with pytest.raises(ValueError, match="no inverse kinematics"):
         PathDynamics(arm, line)
+
+
+def _planar(fk: bool = True) -> Robot:
+    return Robot(
+        "planar2",
+        2,
+        mass_matrix=_planar_mass,
+        gravity=_planar_gravity,
+        fk=_planar_fk if fk else None,
+        ik=_planar_ik,
+        friction=Friction(np.array([0.3, 0.2]), np.array([0.05, 0.08])),
+    )
+
+
+PLANAR_WAYPOINTS = [[0.2, -0.9], [0.9, -0.4], [0.5, -1.5], [1.3, -1.0]]
+SLANT = Path("slant", lambda s: ca.vertcat(0.3 + 0.4 * s, 0, 0.2 - 0.3 * s))
+# The numeric routes of PathDynamics.evaluate: which path stage, where the tool point comes
+# from (module docstring of spctom_casadi.problem.dynamics); planned friction on one of them.
+STAGE_CASES = {
+    "cartesian path, its own tool point": lambda: (_planar(), SLANT, False),
+    "spline, tool point by fk, friction": lambda: (
+        _planar(),
+        waypoint_path("wp", PLANAR_WAYPOINTS),
+        True,
+    ),
+    "spline with its own tool point": lambda: (
+        _planar(),
+        _with_tool_point(waypoint_path("wp", PLANAR_WAYPOINTS, degree=7)),
+        False,
+    ),
+    "spline, no tool point": lambda: (
+        _planar(fk=False),
+        waypoint_path("wp", PLANAR_WAYPOINTS),
+        False,
+    ),
+}
+
+
+def _with_tool_point(spline: PiecewisePath) -> PiecewisePath:
+    """The same spline with a target point r(s) of its own, as an IK path has."""
+
+    def target(s):
+        return ca.vertcat(0.3 + 0.4 * s, 0.1 * s**3, ca.sin(2 * s))
+
+    return hermite_path("wp_tool", spline.knots, spline.derivatives, tool_point=target)
+
+
+@pytest.mark.parametrize("kind", list(STAGE_CASES))
+def test_two_stages_equal_the_one_symbolic_function(kind):
+    """evaluate() (a path stage, then the robot stage by the chain rule) against the one
+    symbolic Function of s, PathDynamics.function, mapped over the grid here: both exact, by
+    different operation orders."""
+    robot, path, friction = STAGE_CASES[kind]()
+    pd = PathDynamics(robot, path, plan_friction=friction, compile=False)
+    grid = np.linspace(0.0, 1.0, 1301)  # two chunks, the second padded
+    co = pd.evaluate(grid)
+    whole = pd.function.map(grid.size)(grid)
+    for name, value in zip((*FIELDS, "dr", "ddr"), whole, strict=True):
+        ref, got = np.asarray(value).T, getattr(co, name)
+        assert got.shape == ref.shape and not got.flags.writeable, name
+        # Round-off in sums of terms of the field's size (numpy's Horner on q^(r) against AD
+        # through Horner; F_q q' + F_q' q'' + F_q'' q''' against AD along s): measured 7e-16
+        # of the largest value here, 1.3e-15 on the URDF arms; 1e-12 of it catches any wrong
+        # or missing term. A zero field (no tool point, no friction) must be exactly zero.
+        scale = np.max(np.abs(ref))
+        assert np.max(np.abs(got - ref)) <= 1e-12 * scale, (name, scale)
+    assert pd.has_tool_point == (kind != "spline, no tool point")
+    assert np.max(np.abs(co.dr)) > 0.1 or not pd.has_tool_point  # a tool motion compared
+    assert np.max(np.abs(co.Fv)) > 0.01 or not friction
+    # M(q(s)) of the robot stage against the model's own M at the same q
+    mats = pd.mass_matrix(grid[::100])
+    ref_m = np.stack([np.asarray(robot.M_fun(q)) for q in co.q[::100]])
+    assert np.max(np.abs(mats - ref_m)) <= 1e-14 * np.max(np.abs(ref_m))

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from spctom_casadi import Path, PathDynamics, PathError, Robot
-from spctom_casadi.model.joint_path import numerical_ik_path, waypoint_path
+from spctom_casadi.model.joint_path import hermite_path, numerical_ik_path, waypoint_path
 
 EPS = np.finfo(float).eps
 FIELDS = ("q", "dq", "ddq", "dddq")
@@ -162,6 +162,36 @@ def test_two_waypoints_give_the_straight_line():
     assert np.allclose(q, q0 + grid[:, None] * (q1 - q0), rtol=0, atol=8 * EPS)
     assert np.allclose(dq, q1 - q0, rtol=0, atol=1e-14)
     assert np.max(np.abs(ddq)) <= 1e-13 and np.max(np.abs(dddq)) <= 1e-12
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: waypoint_path("quintic", WAYPOINTS),
+        lambda: waypoint_path("septic", WAYPOINTS, degree=7),
+        # cubic Hermite (k = 2): q''' is one constant per interval, q'''' would be zero
+        lambda: hermite_path(
+            "cubic", [0.0, 0.2, 0.25, 1.0], np.random.default_rng(9).normal(size=(4, 2, 3))
+        ),
+    ],
+    ids=["quintic", "septic", "cubic"],
+)
+def test_numpy_derivatives_equal_casadi_ad(make):
+    """PiecewisePath.derivatives_on (PathDynamics' numpy path stage) against CasADi AD of
+    the spline's own expression q(s), on a grid through every knot exactly (where the
+    interval changes) and beyond both ends (the end polynomials extended, as q(s) does)."""
+    path = make()
+    grid = np.concatenate([np.linspace(-0.05, 1.05, 1201), path.knots])
+    ours, ref = path.derivatives_on(grid), _on(_derivatives(path, 3), grid)
+    for r in range(4):
+        scale = np.max(np.abs(ref[r]))
+        # The same polynomial by two operation orders (Horner on the r-th derivative here,
+        # AD through Horner there): a few eps per term of up to 2k = 8 terms (measured 6e-16
+        # relative); a wrong interval or a missing factor 1/h is O(1).
+        assert ours[r].shape == ref[r].shape and scale > 0.1, r
+        assert np.max(np.abs(ours[r] - ref[r])) <= 1e-12 * scale, r
+    # q itself: the same operations as q(s) (the t and the Horner steps), so the same bits
+    assert np.array_equal(ours[0], ref[0])
 
 
 @pytest.mark.parametrize(

@@ -177,10 +177,11 @@ def test_inverse_dynamics_route_on_a_toml_model(elbow, paths):
 
 @pytest.mark.parametrize("size", [1, 5, dynamics.CHUNK, dynamics.CHUNK + 1, 2500])
 def test_chunked_evaluation_equals_one_call(arm_routes, size):
-    """evaluate() maps over padded power-of-two chunks; the CSE'd Function mapped over the
-    whole grid at once gives the same numbers: the same operations, so equal on the virtual
-    machine; 1e-13 of each field's largest value leaves room for compiled code, where a C
-    compiler may fuse a multiply and an add (one rounding less, ~1e-16 relative)."""
+    """evaluate() maps its two stages over padded power-of-two chunks; the CSE'd symbolic
+    Function mapped over the whole grid at once gives the same numbers to round-off: the same
+    derivatives in another order (numpy's spline, the chain rule; measured 1.3e-15 of each
+    field's largest value), and 1e-13 of it leaves room for compiled code, where a C compiler
+    may fuse a multiply and an add (one rounding less, ~1e-16 relative)."""
     _, dyn, _ = arm_routes
     grid = np.sort(np.random.default_rng(size).uniform(0.0, 1.0, size))
     co = dyn.evaluate(grid)

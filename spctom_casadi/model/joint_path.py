@@ -63,6 +63,32 @@ class PiecewisePath(JointPath):
     derivatives: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     info: dict = field(default_factory=dict)
 
+    def derivatives_on(self, s_grid) -> np.ndarray:
+        """q, q', q'' and q''' on ``s_grid`` in numpy, shape (4, len(s), n).
+
+        :meth:`q` (the same operations: equal) and its AD derivatives (equal to round-off)
+        without the CasADi virtual machine: the PathDynamics path stage of a spline (the jerk
+        coefficients (2.31-2.36) need q'''). The interval is picked as :func:`_piecewise`
+        picks it (s >= knot i: interval i; s beyond the ends extends the first or the last
+        polynomial), the r-th derivative of its polynomial in t = (s - s_i)/h_i by Horner,
+        times (1/h_i)^r.
+        """
+        s = np.asarray(s_grid, dtype=float).ravel()
+        h = np.diff(self.knots)
+        coeffs = _interval_coefficients(h, self.derivatives[:-1], self.derivatives[1:])
+        i = np.searchsorted(self.knots[1:-1], s, side="right")
+        inv_h = 1.0 / h[i]
+        t = ((s - self.knots[i]) * inv_h)[:, None]  # as _piecewise forms it, bit for bit
+        poly = coeffs.transpose(1, 0, 2)  # (2k, m - 1, n): the monomials in t, lowest first
+        out = np.zeros((4, s.size, poly.shape[2]))
+        for r in range(min(4, poly.shape[0])):
+            value = poly[-1, i]
+            for lvl in range(poly.shape[0] - 2, -1, -1):  # high-order terms added last
+                value = poly[lvl, i] + t * value
+            out[r] = value * (inv_h**r)[:, None]
+            poly = poly[1:] * np.arange(1, poly.shape[0])[:, None, None]  # d/dt
+        return out
+
 
 def hermite_path(
     name: str,

@@ -12,16 +12,34 @@ Christoffel symbols and G (the TOML robots' closed forms), or, for a robot with 
 inverse dynamics (a URDF chain's Newton-Euler, :mod:`spctom_casadi.model.rnea`), as
 A = ID(q, 0, q') and B = ID(q, q', q'') without gravity and G = ID(q, 0, 0): expressions
 that grow as O(n), not with M's chain Jacobians and the Christoffels (a 7-axis arm's
-fields: 5300 SX operations against 72000), with one forward sweep along s for dA/ds, dB/ds
-and dG/ds. Numeric work on a grid goes through one mapped Function with all fields stacked
-in one output (:meth:`PathDynamics.evaluate`, in chunks of a fixed size), as compiled C from
-the user's cache when there is one (:mod:`spctom_casadi.solvers.compiled`; ~40x faster than
-the virtual machine on a 7-axis arm).
+fields: 5300 SX operations against 72000). :attr:`PathDynamics.function` is all of it as one
+symbolic Function of s, with one forward sweep along s for dA/ds, dB/ds and dG/ds (what the
+NLP's exact coefficients are built from).
+
+Numeric work on a grid (:meth:`PathDynamics.evaluate`) runs in two stages, so that the
+compiled code depends on the robot alone:
+
+1. the path stage, s -> (q, q', q'', q''') and, when the path has a tool point of its own,
+   its dr/ds and d2r/ds2: in numpy for a spline
+   (:meth:`~spctom_casadi.model.joint_path.PiecewisePath.derivatives_on`), else (a Cartesian
+   path through the IK, any other JointPath) a CasADi Function of s on the virtual machine;
+2. the robot stage, (q, q', q'', q''') -> A, B, Cg, a, b, c, d and the friction terms (and
+   dr/ds = J q' and d2r/ds2 when the tool point is the forward kinematics'), every total
+   s-derivative by the chain rule, dF/ds = F_q q' + F_q' q'' + F_q'' q''' (one forward
+   directional derivative), and M(q) for the model check. It holds no path data, so one
+   library of compiled C per robot (:mod:`spctom_casadi.solvers.compiled`; ~40x faster than
+   the virtual machine on a 7-axis arm) serves every path, and ``compile="auto"`` starts
+   its compile on the robot's first use (``first_use`` of
+   :func:`~spctom_casadi.solvers.compiled.compiled_functions`).
+
+Both stages are mapped over chunks of a fixed size, all fields stacked in one output.
 """
 
 from __future__ import annotations
 
+import functools
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import casadi as ca
@@ -30,14 +48,15 @@ import numpy as np
 from spctom_casadi.errors import ModelFileError, PathError
 from spctom_casadi.model.branches import Touch, find_touches, signed_root
 from spctom_casadi.model.joint_limits import POSITION_GRID, check_positions
-from spctom_casadi.model.joint_path import JointPath
+from spctom_casadi.model.joint_path import JointPath, PiecewisePath
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
-from spctom_casadi.solvers.compiled import compiled_functions
+from spctom_casadi.solvers import compiled
 
 MEMO_GRIDS = 4  # grids remembered by PathDynamics.evaluate
 CHUNK = 1024  # points per mapped call of PathDynamics.evaluate (a power of two)
 FIELDS = ("q", "dq", "ddq", "dddq", "A", "B", "Cg", "a", "b", "c", "d", "Fc", "Fv", "dFv")
+PATH_FIELDS, ROBOT_FIELDS = FIELDS[:4], FIELDS[4:]  # what each stage gives (module docstring)
 
 
 @dataclass
@@ -94,39 +113,42 @@ class Coefficients:
 
 
 class _OnGrid:
-    """A CasADi Function of one s with one dense column output, evaluated on a grid of s into
-    a numpy array (len(s), width), by maps over chunks of CHUNK points (the last padded to a
-    power of two with its last s): CasADi's ``map(N)`` of a compiled Function costs O(N) to
-    build, more than the evaluation (55 ms for 9001 points, a 7-axis arm), and every new
-    grid size paid it."""
+    """A CasADi Function of one dense column with one dense column output, evaluated on the
+    rows of an array (N, width in) (a grid of s: (N,)) into a numpy array (N, width), by maps
+    over chunks of CHUNK rows (the last padded to a power of two with its last row): CasADi's
+    ``map(N)`` of a compiled Function costs O(N) to build, more than the evaluation (55 ms
+    for 9001 points, a 7-axis arm), and every new grid size paid it. A C-ordered row is the
+    mapped input's column: the rows go to CasADi as they lie in memory."""
 
     def __init__(self, fn: ca.Function) -> None:
         self.fn, self.width = fn, fn.size1_out(0)
         self._mapped: dict[int, ca.Function] = {}
 
-    def __call__(self, s_grid: np.ndarray) -> np.ndarray:
-        out = np.empty((s_grid.size, self.width))
-        for start in range(0, s_grid.size, CHUNK):
-            stop = min(start + CHUNK, s_grid.size)
-            self._chunk(s_grid[start:stop], out[start:stop])
+    def __call__(self, rows: np.ndarray) -> np.ndarray:
+        rows = rows.reshape(rows.shape[0], -1)
+        out = np.empty((rows.shape[0], self.width))
+        for start in range(0, rows.shape[0], CHUNK):
+            stop = min(start + CHUNK, rows.shape[0])
+            self._chunk(rows[start:stop], out[start:stop])
         return out
 
-    def _chunk(self, s: np.ndarray, out: np.ndarray) -> None:
-        size = min(CHUNK, 1 << (s.size - 1).bit_length())
+    def _chunk(self, rows: np.ndarray, out: np.ndarray) -> None:
+        count = rows.shape[0]
+        size = min(CHUNK, 1 << (count - 1).bit_length())
         if size not in self._mapped:
             self._mapped[size] = self.fn.map(size)
-        if size != s.size:
+        if size != count:
             padded = np.empty((size, self.width))
-            self._run(size, np.r_[s, np.full(size - s.size, s[-1])], padded)
-            out[:] = padded[: s.size]
+            self._run(size, np.concatenate([rows, np.repeat(rows[-1:], size - count, 0)]), padded)
+            out[:] = padded[:count]
         else:
-            self._run(size, np.ascontiguousarray(s), out)
+            self._run(size, np.ascontiguousarray(rows), out)
 
-    def _run(self, size: int, s: np.ndarray, out: np.ndarray) -> None:
+    def _run(self, size: int, rows: np.ndarray, out: np.ndarray) -> None:
         # Through CasADi's buffer interface, straight into numpy memory: converting the DM
         # result element by element cost as much as evaluating it (6-axis arm, 9001 points).
         buffer, run = self._mapped[size].buffer()
-        buffer.set_arg(0, memoryview(s))
+        buffer.set_arg(0, memoryview(rows))
         buffer.set_res(0, memoryview(out))
         run()
 
@@ -148,9 +170,10 @@ class PathDynamics:
     is planned (:func:`~spctom_casadi.model.joint_limits.check_positions`: PathError naming the
     joint, the s and the excess); False plans regardless.
 
-    ``compile``: the numeric coefficients as compiled C (:mod:`spctom_casadi.solvers.compiled`:
-    ``"auto"`` loads the cached library or compiles it in the background for the next run,
-    ``True`` compiles now, ``False`` never); ``self.code`` says which one runs.
+    ``compile``: the robot stage of the numeric coefficients (module docstring) as compiled
+    C, one library per robot (:func:`robot_code`: ``"auto"`` loads the cached library or
+    starts its compile in the background, ``True`` compiles now, ``False`` never);
+    ``self.code`` says which one runs.
     """
 
     def __init__(
@@ -177,22 +200,11 @@ class PathDynamics:
         if plan_friction and robot.friction is None:
             raise ValueError(f"robot {robot.name!r} has no friction parameters to plan with")
         self.plan_friction = plan_friction
-        dr = self._tool_velocity()
-        exprs = self._expressions(self.q_expr) + [dr, ca.jacobian(dr, self.s)]
-        self.function = ca.Function(
-            "path_dynamics", [self.s], exprs, ["s"], [*FIELDS, "dr", "ddr"], {"cse": True}
-        )
-        # one dense output for numeric work; built from the CSE'd Function's own algorithm
-        # (calling it on SX keeps its shared subexpressions: no second CSE pass)
-        outputs = self.function.call([self.s])
-        stacked = ca.Function("path_dynamics_stacked", [self.s], [ca.densify(ca.vertcat(*outputs))])
-        description = f"dyn_{robot.name}_{path.name}_{self.branch}_{plan_friction}"
-        # M(q(s)) for the model check, in the same library (one gcc, one file)
-        M = ca.substitute(robot.M_fun(robot.q), robot.q, self.q_expr)
-        mass = ca.Function("mass_on_path", [self.s], [ca.densify(ca.vec(M))])
-        functions, self.code = compiled_functions([stacked, mass], description, compile)
-        self._numeric = functions[0]
-        self._grid, self._mass = _OnGrid(functions[0]), _OnGrid(functions[1])
+        self._dr = self._tool_velocity()
+        self._spline = isinstance(path, PiecewisePath)  # its path stage runs in numpy
+        self._path_vm = self._path_stage_function()
+        functions, self.code = self._robot_stage(compile)
+        self._robot_stage, self._mass = _OnGrid(functions[0]), _OnGrid(functions[1])
         self._memo: OrderedDict[int, Coefficients] = OrderedDict()
         self._check_joint_rates(max_joint_rate)
         check_model_on_path(self)
@@ -226,16 +238,29 @@ class PathDynamics:
         return ca.vec(self.robot.inverse_kinematics(r, self.branch, root))
 
     def _expressions(self, q: ca.SX) -> list[ca.SX]:
-        s, n = self.s, self.n
+        s = self.s
         dq = ca.jacobian(q, s)
         ddq = ca.jacobian(dq, s)
         dddq = ca.jacobian(ddq, s)
+
+        def along_s(F: ca.SX) -> ca.SX:  # F is an expression of s: its total derivative
+            return ca.jacobian(F, s)
+
+        return [q, dq, ddq, dddq, *self._robot_fields(q, dq, ddq, along_s)]
+
+    def _robot_fields(
+        self, q: ca.SX, dq: ca.SX, ddq: ca.SX, total: Callable[[ca.SX], ca.SX]
+    ) -> list[ca.SX]:
+        """A, B, Cg, a, b, c, d (2.31-2.41) and the friction terms of :data:`ROBOT_FIELDS`,
+        from q, q', q''; ``total(F)`` is the total s-derivative of an expression F of them
+        (AD along s in :attr:`function`, the chain rule in the robot stage)."""
+        n = self.n
         A, B, G = self._torque_terms(q, dq, ddq)
-        # the total s-derivatives, in one forward sweep along s for all three
-        dA, dB, dG = ca.vertsplit(ca.jacobian(ca.vertcat(A, B, G), s), [0, n, 2 * n, 3 * n])
+        # the total s-derivatives, in one forward sweep for all three
+        dA, dB, dG = ca.vertsplit(total(ca.vertcat(A, B, G)), [0, n, 2 * n, 3 * n])
         fc, fv = self._friction()
         friction = [fc * ca.sign(dq), fv * dq, fv * ddq]
-        return [q, dq, ddq, dddq, A, B, G, A, dA + 2 * B, dB, dG, *friction]
+        return [A, B, G, A, dA + 2 * B, dB, dG, *friction]
 
     def _torque_terms(self, q: ca.SX, dq: ca.SX, ddq: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """A = M q', B = M q'' + C(q', q'), Cg = G (2.39-2.41).
@@ -257,17 +282,81 @@ class PathDynamics:
     def _tool_velocity(self) -> ca.SX:
         """dr/ds of the tool point (the tool-speed rows): the Cartesian path's r(s), a joint
         path's own ``tool_point`` (pose and IK paths: their target r(s)), else fk(q(s));
-        ``has_tool_point`` says whether there is one (zeros if not)."""
+        ``has_tool_point`` says whether there is one (zeros if not), ``_tool_source`` which
+        stage gives it ("path", "fk" or None)."""
         if not isinstance(self.path, JointPath):
-            point = ca.vec(self.path.r(self.s))
+            point, self._tool_source = ca.vec(self.path.r(self.s)), "path"
         elif self.path.tool_point is not None:
-            point = ca.vec(self.path.tool_point(self.s))
+            point, self._tool_source = ca.vec(self.path.tool_point(self.s)), "path"
         elif self.robot.fk_fun is not None:
-            point = self.robot.fk_fun(self.q_expr)
+            point, self._tool_source = self.robot.fk_fun(self.q_expr), "fk"
         else:
-            point = None
+            point, self._tool_source = None, None
         self.has_tool_point = point is not None
         return ca.SX.zeros(3) if point is None else ca.jacobian(point, self.s)
+
+    @functools.cached_property
+    def function(self) -> ca.Function:
+        """s -> every field (:data:`FIELDS`, then dr and ddr), symbolic: the exact
+        coefficients as one CasADi Function of s (built when first asked for)."""
+        exprs = self._expressions(self.q_expr) + [self._dr, ca.jacobian(self._dr, self.s)]
+        return ca.Function(
+            "path_dynamics", [self.s], exprs, ["s"], [*FIELDS, "dr", "ddr"], {"cse": True}
+        )
+
+    def _robot_stage(self, compile) -> tuple[list[ca.Function], str]:
+        """The robot stage's Functions (compiled or on the VM) and which code runs. Built once
+        per robot object, friction option and tool source: with their library key kept on
+        the robot, a new path costs no symbolic work here (a 7-axis arm: ~55 ms)."""
+        tool = "fk" if self._tool_source == "fk" else "no_fk"
+        description = f"robot_{self.robot.name}_{self.plan_friction}_{tool}"
+        stages = self.robot.__dict__.setdefault("_robot_stages", {})
+        if description not in stages:
+            fns = self._robot_stage_functions()
+            key = compiled.library_key(description, "\0".join(fn.serialize() for fn in fns))
+            stages[description] = fns, key
+        fns, key = stages[description]
+        return compiled.compiled_functions(fns, description, compile, first_use=True, key=key)
+
+    def _path_stage_function(self) -> _OnGrid | None:
+        """What of the path stage runs on the virtual machine, s -> one column: [q; q'; q'';
+        q'''] (not for a spline: numpy gives them), then [dr/ds; d2r/ds2] when the path has
+        a tool point of its own; None when nothing does. Taken from :attr:`function`'s
+        outputs (called on SX, its shared subexpressions stay shared, and the new Function
+        keeps only what these outputs need)."""
+        if self._spline and self._tool_source != "path":
+            return None
+        outputs = self.function.call([self.s])
+        parts = ([] if self._spline else outputs[:4]) + (
+            outputs[-2:] if self._tool_source == "path" else []
+        )
+        if not parts:
+            return None
+        stacked = ca.densify(ca.vertcat(*parts))
+        return _OnGrid(ca.Function("path_stage", [self.s], [stacked]))
+
+    def _robot_stage_functions(self) -> list[ca.Function]:
+        """The robot stage (module docstring): [q; q'; q''; q'''] -> the stacked
+        :data:`ROBOT_FIELDS` (then dr/ds = J q' and d2r/ds2 when the tool point is fk(q)),
+        and q -> vec M(q). Of the robot alone: the same Functions on every path."""
+        q, dq, ddq, dddq = (ca.SX.sym(name, self.n) for name in PATH_FIELDS)
+        state, rate = ca.vertcat(q, dq, ddq), ca.vertcat(dq, ddq, dddq)
+
+        def total(F: ca.SX) -> ca.SX:  # the chain rule along s, one directional derivative
+            return ca.jtimes(F, state, rate)
+
+        out = self._robot_fields(q, dq, ddq, total)
+        if self._tool_source == "fk":
+            dr = total(self.robot.fk_fun(q))
+            out += [dr, total(dr)]
+        stage = ca.Function(
+            "robot_stage",
+            [ca.vertcat(q, dq, ddq, dddq)],
+            [ca.densify(ca.vertcat(*out))],
+            {"cse": True},
+        )
+        mass = ca.Function("robot_mass", [q], [ca.densify(ca.vec(self.robot.M_fun(q)))])
+        return [stage, mass]
 
     def _friction(self) -> tuple[ca.DM, ca.DM]:
         if not self.plan_friction:
@@ -302,12 +391,16 @@ class PathDynamics:
 
     def _check_positions(self) -> None:
         grid = np.linspace(0.0, 1.0, POSITION_GRID)
-        q = np.asarray(ca.Function("q", [self.s], [self.q_expr]).map(grid.size)(grid)).T
+        if self._spline:  # numpy: the dense grid costs milliseconds
+            q = self.path.derivatives_on(grid)[0]
+        else:  # q alone: its derivatives through an IK would cost several times more
+            q = np.asarray(ca.Function("q", [self.s], [self.q_expr]).map(grid.size)(grid)).T
         where = f"{self.path.source}: path {self.path.name!r} on robot {self.robot.name!r}"
         check_positions(self.robot.limits, grid, q, where)
 
     def evaluate(self, s_grid) -> Coefficients:
-        """Every path quantity on the grid ``s_grid`` by one mapped CasADi call.
+        """Every path quantity on the grid ``s_grid``: the path stage, then the robot stage
+        (module docstring), each one mapped call per chunk.
 
         The last few grids are remembered (their arrays are read-only): a solver that plans
         and certifies on the same s-grids again (the PCTOM, for any limits) evaluates them
@@ -329,21 +422,35 @@ class PathDynamics:
             self._memo.popitem(last=False)
         return co
 
+    def _path_stage(self, s_grid: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Rows [q, q', q'', q'''] (len(s), 4n), the robot stage's input, and the path's own
+        tool point's [dr/ds, d2r/ds2] (len(s), 6), or None when it has none."""
+        n4 = 4 * self.n
+        vm = None if self._path_vm is None else self._path_vm(s_grid)
+        if not self._spline:
+            return vm[:, :n4], (vm[:, n4:] if self._tool_source == "path" else None)
+        joints = self.path.derivatives_on(s_grid)  # (4, len(s), n): to rows of 4n
+        return joints.transpose(1, 0, 2).reshape(s_grid.size, n4), vm
+
     def _evaluate(self, s_grid: np.ndarray) -> Coefficients:
-        N = s_grid.size
-        width = len(FIELDS) * self.n  # every field (n values each), then dr and ddr (3 each)
-        out = self._grid(s_grid)
-        out.flags.writeable = False
-        s_grid.flags.writeable = False
-        per_field = out[:, :width].reshape(N, len(FIELDS), self.n)  # DM columns: the s points
-        arrays = {k: per_field[:, i] for i, k in enumerate(FIELDS)}
-        tool = {"dr": out[:, width : width + 3], "ddr": out[:, width + 3 :]}
-        return Coefficients(s=s_grid, **tool, **arrays)
+        N, n = s_grid.size, self.n
+        joints, tool = self._path_stage(s_grid)
+        robot = self._robot_stage(joints)  # the fields of ROBOT_FIELDS, then fk's dr, ddr
+        if self._tool_source == "fk":
+            tool = robot[:, len(ROBOT_FIELDS) * n :]
+        elif tool is None:
+            tool = np.zeros((N, 6))
+        for array in (s_grid, joints, robot, tool):  # before the views: they inherit it
+            array.flags.writeable = False
+        arrays = dict(zip(PATH_FIELDS, joints.reshape(N, 4, n).transpose(1, 0, 2), strict=True))
+        per_field = robot[:, : len(ROBOT_FIELDS) * n].reshape(N, len(ROBOT_FIELDS), n)
+        arrays |= {k: per_field[:, i] for i, k in enumerate(ROBOT_FIELDS)}
+        return Coefficients(s=s_grid, dr=tool[:, :3], ddr=tool[:, 3:], **arrays)
 
     def mass_matrix(self, s_grid) -> np.ndarray:
-        """M(q(s)) on the grid, shape (len(s), n, n) (compiled with the coefficients)."""
-        s_grid = np.array(s_grid, dtype=float).ravel()
-        return self._mass(s_grid).reshape(s_grid.size, self.n, self.n).transpose(0, 2, 1)
+        """M(q(s)) on the grid, shape (len(s), n, n) (the robot stage's, in its library)."""
+        q = self.evaluate(s_grid).q  # a grid just checked is in the memo
+        return self._mass(q).reshape(q.shape[0], self.n, self.n).transpose(0, 2, 1)
 
     def at(self, s: float) -> Coefficients:
         """The path quantities at one s."""

@@ -35,6 +35,7 @@ processes ask, and a key finished meanwhile is not compiled again.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shlex
@@ -111,24 +112,31 @@ def seen_before(key: str) -> bool:
     return False
 
 
-def _write_source(functions: list[ca.Function], folder: Path) -> Path:
+def _write_source(functions: list[ca.Function], folder: Path, extra_source: str) -> Path:
     gen = ca.CodeGenerator("spctom_code.c")
     for fn in functions:
         gen.add(fn)
     gen.generate(str(folder) + os.sep)
-    return folder / "spctom_code.c"
+    source = folder / "spctom_code.c"
+    if extra_source:  # hand-written C after the generated code (its casadi_real, casadi_int)
+        with source.open("a") as out:
+            out.write("\n" + extra_source)
+    return source
 
 
-def build_library(functions: list[ca.Function], key: str, background: bool) -> Path | None:
-    """Generate the C of ``functions`` and compile it as the library of ``key``; with
-    ``background``, return None at once and let a detached, serialized shell compile."""
+def build_library(
+    functions: list[ca.Function], key: str, background: bool, extra_source: str = ""
+) -> Path | None:
+    """Generate the C of ``functions`` (and ``extra_source`` appended) and compile it as the
+    library of ``key``; with ``background``, return None at once and let a detached,
+    serialized shell compile."""
     cc = compiler()
     if cc is None:
         return None
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="spctom_cc_"))
-    source = _write_source(functions, work)
+    source = _write_source(functions, work, extra_source)
     final = folder / f"{key}.so"
     tmp = folder / f".{key}.{os.getpid()}.{os.urandom(4).hex()}.so"
     cmd = [cc, *CFLAGS, "-o", str(tmp), str(source)]
@@ -169,21 +177,60 @@ def check_mode(mode) -> None:
 
 
 def compiled_functions(
-    fns: list[ca.Function], description: str, mode="auto"
+    fns: list[ca.Function],
+    description: str,
+    mode="auto",
+    first_use: bool = False,
+    key: str | None = None,
 ) -> tuple[list[ca.Function], str]:
     """``fns`` as compiled code from the cache, all in one library (or compiled now / in the
     background, per ``mode``), else ``fns`` themselves on the virtual machine; and which of
-    the two it is."""
-    check_mode(mode)
-    if mode is False or disabled():
-        return fns, VM
-    key = library_key(description, "\0".join(fn.serialize() for fn in fns))
-    lib = cached_library(key)
-    if lib is None and (mode is True or seen_before(key)):
-        lib = build_library(fns, key, background=(mode == "auto"))
+    the two it is. ``first_use``: in "auto" mode, compile in the background the first time
+    the key is asked for, not the second (for code that holds no path data, which every
+    later path reuses). ``key``: the library's key if the caller keeps it (see
+    :func:`shared_library`)."""
+    lib = shared_library(fns, description, mode, first_use, key=key)
     if lib is None:
         return fns, VM
-    return [ca.external(fn.name(), str(lib)) for fn in fns], COMPILED
+    return list(_externals(str(lib), tuple(fn.name() for fn in fns))), COMPILED
+
+
+@functools.lru_cache(maxsize=64)
+def _externals(library: str, names: tuple[str, ...]) -> tuple[ca.Function, ...]:
+    """The Functions ``names`` of a library, loaded once per process (one handle)."""
+    importer = ca.Importer(library, "dll")
+    return tuple(ca.external(name, importer) for name in names)
+
+
+_started: set[str] = set()  # libraries whose background compile this process started
+
+
+def shared_library(
+    fns: list[ca.Function],
+    description: str,
+    mode="auto",
+    first_use: bool = False,
+    extra_source: str = "",
+    key: str | None = None,
+) -> Path | None:
+    """The cached library of ``fns`` (+ ``extra_source``), compiled now or in the
+    background per ``mode`` (:func:`compiled_functions`), or None (run on the virtual
+    machine). ``key``: the library's key if the caller has one (else from ``fns``). A
+    background compile is started at most once per key and process: writing the C again
+    while gcc runs would cost each run that time for nothing."""
+    check_mode(mode)
+    if mode is False or disabled():
+        return None
+    key = key or library_key(description, "\0".join(fn.serialize() for fn in fns))
+    lib, final = cached_library(key), str(cache_dir() / f"{key}.so")
+    if lib is not None or final in _started:
+        return lib
+    if mode is True:
+        return build_library(fns, key, background=False, extra_source=extra_source)
+    if first_use or seen_before(key):
+        _started.add(final)
+        build_library(fns, key, background=True, extra_source=extra_source)
+    return None
 
 
 class NlpSource:

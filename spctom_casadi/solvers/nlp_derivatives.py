@@ -19,6 +19,7 @@ linearly), so both global matrices are permutations of the blocks' nonzeros.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import casadi as ca
@@ -83,100 +84,178 @@ class NlpShape:
         return row_fractions(self.fractions, self.control, self.between)
 
 
+PIECES = ("s_at", "interval_rows", "interval_jac", "interval_hess")
+END_PIECES = ("end_rows", "end_jac", "end_hess")  # the linear form's last node
+
+
+def piece_description(shape: NlpShape) -> str:
+    """What defines the per-interval code (:func:`interval_pieces`): the shape without N,
+    the decision vector's columns or the path (a readable part of the library key)."""
+    fractions = ",".join(f"{f:.12g}" for f in shape.fractions)
+    live = hashlib.sha256(np.asarray(shape.live, np.int64).tobytes()).hexdigest()[:10]
+    state = "-".join(str(i) for i in shape.state) or "none"
+    r2, r3 = shape.rows
+    return (
+        f"pieces_{shape.control}_{shape.between}_r{r2}x{r3}_live{len(shape.live)}-{live}"
+        f"_state{state}_f{fractions}"
+    )
+
+
+def interval_pieces(shape: NlpShape) -> dict[str, ca.Function]:
+    """The per-interval Functions the NLP is assembled from (:class:`IntervalDerivatives`),
+    SX on the point states, the rows' mid-sums and ranges, the interval's back-off scale and
+    the coefficients' values, slopes and curvatures ``kd`` at its points' ``s_bar``: no N
+    and no path data, so one compiled library serves every grid and path of the shape.
+
+    ``s_at`` (x0, u, h): the s of the points where the interval reads coefficients;
+    ``interval_rows``: the defect and the scaled second- and third-order rows (their values:
+    the Taylor expansion read at s = s_bar); ``interval_jac``, ``interval_hess``: their
+    Jacobian in (x0, x1, u, h) and the Hessian of the Lagrangian in (x0, u, h) (the next
+    node enters linearly), by the chain rule through the points (:func:`_through_points`);
+    for the linear form, ``end_rows``, ``end_jac``, ``end_hess`` of the last node."""
+    pieces = _interval_functions(shape)
+    if shape.control == "linear":
+        pieces.update(_end_functions(shape))
+    return pieces
+
+
+def _piece_symbols(shape: NlpShape):
+    r2, r3 = shape.rows
+    x0, x1 = ca.SX.sym("x0", shape.nx), ca.SX.sym("x1", shape.nx)
+    u, h, scale = ca.SX.sym("u"), ca.SX.sym("h"), ca.SX.sym("scale")
+    prm = [ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))]
+    kd = ca.SX.sym("kd", 3 * len(shape.live), shape.points.size)
+    s_bar = ca.SX.sym("s_bar", shape.points.size)
+    return x0, x1, u, h, prm, scale, kd, s_bar
+
+
+def _interval_functions(sh: NlpShape) -> dict[str, ca.Function]:
+    x0, x1, u, h, prm, scale, kd, s_bar = _piece_symbols(sh)
+    z = ca.vertcat(x0, u, h)  # the next node x1 enters linearly (its defect)
+    y_of_z = point_states(x0, u, h, sh.fractions, sh.control, sh.between)
+    ys = [ca.SX.sym(f"y{k}", y.numel()) for k, y in enumerate(y_of_z)]
+    state, spacing = np.asarray(sh.state, dtype=int), sh.fractions[1] - sh.fractions[0]
+    live = np.asarray(sh.live)
+    Z = []
+    for k, y in enumerate(ys):
+        co = taylor_coefficients(kd[:, k], s_bar[k], y[0], live, sh.rows)
+        Z.append(ca.vertcat(*point_rows(co, y, prm, state, spacing)))
+    (r2, r3), r = sh.rows, Z[0].numel()
+    Zs = ca.SX.sym("Z", r * len(Z))
+    parts = ca.vertsplit(Zs, list(range(0, Zs.numel() + 1, r)))
+    second, third = limit_rows(
+        [q[:r2] for q in parts],
+        [q[r2 : r2 + r3] for q in parts],
+        [q[r2 + r3 :] for q in parts],
+        state,
+        sh.control,
+        sh.between,
+    )
+    defect = interval_defect(x0, x1, u, h, sh.control)
+    lam = [ca.SX.sym(n, e.numel()) for n, e in (("ld", defect), ("l2", second), ("l3", third))]
+    rows = scale * ca.vertcat(second, third)
+    hess, rows_z = _through_points(rows, ca.vertcat(lam[1], lam[2]), Zs, Z, ys, y_of_z, z)
+    hess += ca.hessian(ca.dot(lam[0], defect), z)[0]
+    jac = ca.vertcat(ca.jacobian(defect, ca.vertcat(x0, x1, u, h)), _with_next(rows_z, sh.nx))
+    values = ca.substitute(
+        ca.substitute(rows, Zs, ca.vertcat(*Z)), ca.vertcat(*ys), ca.vertcat(*y_of_z)
+    )
+    n2 = second.numel()
+    args = [x0, x1, u, h, *prm, scale, kd, s_bar]
+    return {
+        "s_at": ca.Function("s_at", [x0, u, h], [ca.vertcat(*(y_k[0] for y_k in y_of_z))]),
+        "interval_rows": ca.Function("interval_rows", args, [defect, values[:n2], values[n2:]]),
+        "interval_jac": ca.Function("interval_jac", args, [jac]),
+        "interval_hess": ca.Function("interval_hess", [*args, *lam], [hess]),
+    }
+
+
+def _end_functions(sh: NlpShape) -> dict[str, ca.Function]:
+    """The linear form's rows at the last node, on x = (s, sd, sdd, sddd) alone."""
+    r3 = sh.rows[1]
+    x, mid3, rng3 = ca.SX.sym("x", 4), ca.SX.sym("mid3", r3), ca.SX.sym("rng3", r3)
+    kd, s_bar = ca.SX.sym("kd", 3 * len(sh.live)), ca.SX.sym("s_bar")
+    scale, lam = ca.SX.sym("scale"), ca.SX.sym("l", r3)
+    coefficients = taylor_coefficients(kd, s_bar, x[0], np.asarray(sh.live), sh.rows)
+    rows = scale * end_rows(coefficients, x, mid3, rng3)
+    args = [x, mid3, rng3, scale, kd, s_bar]
+    return {
+        "end_rows": ca.Function("end_rows", args, [rows]),
+        "end_jac": ca.Function("end_jac", args, [ca.jacobian(rows, x)]),
+        "end_hess": ca.Function("end_hess", [*args, lam], [ca.hessian(ca.dot(lam, rows), x)[0]]),
+    }
+
+
 class IntervalDerivatives:
-    """``jac_g`` and ``hess_lag`` Functions for nlpsol (named as Ipopt's own, so that the
-    compiled library exports them under the names nlpsol loads)."""
+    """The NLP's constraint rows (:meth:`rows`) and nlpsol's ``jac_g`` and ``hess_lag``
+    Functions (:meth:`functions`; named as Ipopt's own) assembled from the per-interval
+    ``pieces`` (:func:`interval_pieces`, SX or loaded from a compiled library) and the
+    coefficient ``lookup``: a callable taking a row of s values (MX, 1 x K) and the NLP
+    parameter that names the path's coefficient table (:mod:`.pieces`) to their
+    coefficients' values, slopes and curvatures (3 n_live x K)."""
 
-    def __init__(self, shape: NlpShape, spline: ca.Function) -> None:
-        self.shape = shape
-        self.kd = spline_taylor_function(spline, shape.live.size)
-        self._build_interval()
+    def __init__(self, shape: NlpShape, pieces: dict[str, ca.Function], lookup) -> None:
+        self.shape, self.pieces, self.lookup = shape, pieces, lookup
+        self._common_args: list | None = None
+        self.jac, self.hess = pieces["interval_jac"], pieces["interval_hess"]
+        self.n2 = pieces["interval_rows"].numel_out(1)
+        self.n3 = pieces["interval_rows"].numel_out(2)
         if shape.control == "linear":
-            self._build_end()
+            self.end_jac, self.end_hess = pieces["end_jac"], pieces["end_hess"]
 
-    def _symbols(self):
-        sh = self.shape
-        r2, r3 = sh.rows
-        x0, x1 = ca.SX.sym("x0", sh.nx), ca.SX.sym("x1", sh.nx)
-        u, h, scale = ca.SX.sym("u"), ca.SX.sym("h"), ca.SX.sym("scale")
-        prm = [ca.SX.sym(k, r) for k, r in (("mid2", r2), ("rng2", r2), ("mid3", r3), ("rng3", r3))]
-        kd = ca.SX.sym("kd", 3 * sh.live.size, sh.points.size)
-        s_bar = ca.SX.sym("s_bar", sh.points.size)
-        return x0, x1, u, h, prm, scale, kd, s_bar
+    def _common(self, states, controls, steps, prm, scale, table) -> list:
+        """The mapped pieces' arguments: the nodes, controls, steps, row parameters and
+        scales of every interval, and the coefficients at every point's s. Built once: the
+        rows (g) and their derivatives share the lookup in nlpsol's ``jac_g``."""
+        if self._common_args is not None:
+            return self._common_args
+        N, P = self.shape.N, self.shape.points.size
+        x0, x1 = states[:, :-1], states[:, 1:]
+        s_at = self.pieces["s_at"].map(N)(x0, controls, steps)  # P x N
+        kd = self.lookup(ca.reshape(s_at, 1, N * P), table)
+        self._common_args = [x0, x1, controls, steps, *prm, scale, kd, s_at]
+        return self._common_args
 
-    def _build_interval(self) -> None:
-        """Each interval's Jacobian and Hessian, by the chain rule through its points
-        (:func:`_through_points`)."""
-        sh = self.shape
-        x0, x1, u, h, prm, scale, kd, s_bar = self._symbols()
-        z = ca.vertcat(x0, u, h)  # the next node x1 enters linearly (its defect)
-        y_of_z = point_states(x0, u, h, sh.fractions, sh.control, sh.between)
-        ys = [ca.SX.sym(f"y{k}", y.numel()) for k, y in enumerate(y_of_z)]
-        state, spacing = np.asarray(sh.state, dtype=int), sh.fractions[1] - sh.fractions[0]
-        Z = []
-        for k, y in enumerate(ys):
-            co = taylor_coefficients(kd[:, k], s_bar[k], y[0], sh.live, sh.rows)
-            Z.append(ca.vertcat(*point_rows(co, y, prm, state, spacing)))
-        (r2, r3), r = sh.rows, Z[0].numel()
-        Zs = ca.SX.sym("Z", r * len(Z))
-        parts = ca.vertsplit(Zs, list(range(0, Zs.numel() + 1, r)))
-        second, third = limit_rows(
-            [q[:r2] for q in parts],
-            [q[r2 : r2 + r3] for q in parts],
-            [q[r2 + r3 :] for q in parts],
-            state,
-            sh.control,
-            sh.between,
-        )
-        defect = interval_defect(x0, x1, u, h, sh.control)
-        lam = [ca.SX.sym(n, e.numel()) for n, e in (("ld", defect), ("l2", second), ("l3", third))]
-        rows = scale * ca.vertcat(second, third)
-        hess, rows_z = _through_points(rows, ca.vertcat(lam[1], lam[2]), Zs, Z, ys, y_of_z, z)
-        hess += ca.hessian(ca.dot(lam[0], defect), z)[0]
-        jac = ca.vertcat(ca.jacobian(defect, ca.vertcat(x0, x1, u, h)), _with_next(rows_z, sh.nx))
-        args = [x0, x1, u, h, *prm, scale, kd, s_bar]
-        self.n2, self.n3 = second.numel(), third.numel()
-        self.jac = ca.Function("interval_jac", args, [jac])
-        self.hess = ca.Function("interval_hess", [*args, *lam], [hess])
-        self.s_at = ca.Function("s_at", [x0, u, h], [ca.vertcat(*(y_k[0] for y_k in y_of_z))])
+    def _end(self, states, prm, scale, table) -> list:
+        s_end = states[0, -1]
+        kd = self.lookup(s_end, table)
+        return [states[:, -1], prm[2][:, 0], prm[3][:, 0], scale[-1], kd, s_end]
 
-    def _build_end(self) -> None:
-        """The linear form's rows at the last node, on x = (s, sd, sdd, sddd) alone."""
-        sh = self.shape
-        r3 = sh.rows[1]
-        x, mid3, rng3 = ca.SX.sym("x", 4), ca.SX.sym("mid3", r3), ca.SX.sym("rng3", r3)
-        kd, s_bar = ca.SX.sym("kd", 3 * sh.live.size), ca.SX.sym("s_bar")
-        scale, lam = ca.SX.sym("scale"), ca.SX.sym("l", r3)
-        coefficients = taylor_coefficients(kd, s_bar, x[0], sh.live, sh.rows)
-        rows = scale * end_rows(coefficients, x, mid3, rng3)
-        args = [x, mid3, rng3, scale, kd, s_bar]
-        self.end_jac = ca.Function("end_jac", args, [ca.jacobian(rows, x)])
-        self.end_hess = ca.Function("end_hess", [*args, lam], [ca.hessian(ca.dot(lam, rows), x)[0]])
+    def rows(self, steps, states, controls, prm, scale, table) -> tuple[ca.MX, ca.MX, ca.MX]:
+        """The defects, normalized (and backed-off) second- and third-order rows, each a
+        column in the order of g."""
+        common = self._common(states, controls, steps, prm, scale, table)
+        defect, second, third = self.pieces["interval_rows"].map(self.shape.N)(*common)
+        if self.shape.control == "linear":  # the jerk at the last node (the others: a start row)
+            end = self.pieces["end_rows"](*self._end(states, prm, scale, table))
+            third = ca.vertcat(ca.vec(third), end)
+        return ca.vec(defect), ca.vec(second), ca.vec(third)
 
-    def functions(self, w, p, g, steps, states, controls, prm, scale) -> dict:
+    def functions(self, w, p, g, steps, states, controls, prm, scale, table) -> dict:
         """nlpsol's ``jac_g`` and ``hess_lag`` for the NLP with decision vector ``w``
         (steps, states and controls its parts), parameters ``p`` (the rows' ``prm`` and
         the intervals' ``scale`` 1 / (1 - margin) taken from them) and constraints ``g``."""
-        sh = self.shape
-        N, P = sh.N, sh.points.size
-        x0, x1 = states[:, :-1], states[:, 1:]
-        s_at = self.s_at.map(N)(x0, controls, steps)  # P x N
-        kd = self.kd.map(N * P)(ca.reshape(s_at, 1, N * P))
-        common = [x0, x1, controls, steps, *prm, scale, kd, s_at]
+        sh, N = self.shape, self.shape.N
+        common = self._common(states, controls, steps, prm, scale, table)
         # lam_f has no term: the objective, the sum of the steps, is linear
         lam_g, lam_f = ca.MX.sym("lam_g", g.numel()), ca.MX.sym("lam_f")
         jac_nz = [_nonzeros(self.jac.map(N)(*common)), ca.DM(np.tile([-1.0, 1.0], N - 1))]
         hess_nz = [_nonzeros(self.hess.map(N)(*common, *self._interval_multipliers(lam_g)))]
         if sh.control == "linear":
-            end = [states[:, -1], prm[2][:, 0], prm[3][:, 0], scale[-1]]
-            end += [self.kd(states[0, -1]), states[0, -1]]
+            end = self._end(states, prm, scale, table)
             jac_nz.append(_nonzeros(self.end_jac(*end)))
             hess_nz.append(_nonzeros(self.end_hess(*end, lam_g[-sh.rows[1] :])))
         nw = w.numel()
         jac = _assemble(g.numel(), nw, self._jacobian_triplets(), ca.vertcat(*jac_nz))
         rows, cols, keep = self._hessian_triplets()
         hess = _assemble(nw, nw, (rows, cols), ca.vertcat(*hess_nz)[keep.tolist()])
+        # the objective, the motion time: the sum of the steps (given, as CasADi's own would
+        # differentiate the whole NLP graph, compiled pieces included)
+        grad_f = ca.DM.zeros(nw)
+        grad_f[sh.columns[0].tolist()] = 1.0
+        f = ca.sum1(w[sh.columns[0].tolist()])
         return {
+            "grad_f": ca.Function("nlp_grad_f", [w, p], [f, grad_f], ["x", "p"], ["f", "grad_f_x"]),
             "jac_g": ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
             "hess_lag": ca.Function(
                 "nlp_hess_l",
@@ -294,7 +373,8 @@ def _assemble(nrow: int, ncol: int, triplets, nonzeros: ca.MX) -> ca.MX:
     """The sparse matrix whose nonzeros, listed in ``triplets`` order, are ``nonzeros``."""
     rows, cols = triplets
     order = np.lexsort((rows, cols))  # column-major, as CasADi stores them
-    if np.unique(np.column_stack([rows, cols]), axis=0).shape[0] != rows.size:
+    r, c = rows[order], cols[order]
+    if np.any((r[1:] == r[:-1]) & (c[1:] == c[:-1])):
         raise AssertionError("overlapping derivative blocks")  # the layout changed
-    pattern = ca.Sparsity.triplet(nrow, ncol, rows[order].tolist(), cols[order].tolist())
+    pattern = ca.Sparsity.triplet(nrow, ncol, r.tolist(), c.tolist())
     return ca.MX(pattern, nonzeros[order.tolist()])

@@ -56,6 +56,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,6 +86,7 @@ from spctom_casadi.solvers.certify import (
     backed_off,
     certify_with_backoff,
 )
+from spctom_casadi.solvers.coefficient_spline import KNOTS, CoefficientSpline
 from spctom_casadi.solvers.compiled import NlpSource
 from spctom_casadi.solvers.intervals import (
     BETWEEN,
@@ -95,9 +97,14 @@ from spctom_casadi.solvers.intervals import (
     row_matrices,
 )
 from spctom_casadi.solvers.nlp_derivatives import IntervalDerivatives, NlpShape
+from spctom_casadi.solvers.pieces import AssembledNlp, Pieces
 from spctom_casadi.trajectory import Trajectory
 
 CONTROLS = ("linear", "constant", "jump")
+# NLP graphs on compiled pieces kept per process, by (library, N): a new path of a shape
+# planned before builds none (the graph and its derivatives hold no path data)
+SHARED_GRAPHS = 8
+_SHARED_GRAPHS: OrderedDict[tuple[str, int], tuple] = OrderedDict()
 # Re-solves with a back-off local to the intervals whose dense check fails, before the
 # certificate's uniform back-off (which costs the whole motion the worst interval's excess:
 # elbow parabolic medium, linear form, N = 60: T +0.47 % uniform, +0.02 % local). Each is a
@@ -203,7 +210,7 @@ WARM_OPTIONS = {
 
 
 def coefficient_function(
-    dyn: PathDynamics, limits: Limits, kind: str = "spline", knots: int = 2001
+    dyn: PathDynamics, limits: Limits, kind: str = "spline", knots: int = KNOTS
 ) -> ca.Function:
     """s -> (K2, K3): the coefficients of every second-order row (r2 x 5: P, Q, R, S and
     the state rows' dQ/ds) and third-order row (r3 x 6: a, b, c, d, e, f) of
@@ -229,7 +236,7 @@ def coefficient_function(
     return spline_function(*coefficient_data(dyn, limits, knots))
 
 
-def coefficient_data(dyn: PathDynamics, limits: Limits, knots: int = 2001):
+def coefficient_data(dyn: PathDynamics, limits: Limits, knots: int = KNOTS):
     """The spline's data: the knots, the exact row coefficients on them (knots x outputs) of
     the outputs that are not identically zero, their indices, and the row counts (r2, r3)."""
     grid = np.linspace(0.0, 1.0, knots)
@@ -242,18 +249,10 @@ def coefficient_data(dyn: PathDynamics, limits: Limits, knots: int = 2001):
     return grid, flat[:, live], live, (K2.shape[1], K3.shape[1])
 
 
-def coefficient_spline(grid, values) -> ca.Function:
-    """s -> the live coefficients: the cubic B-spline through :func:`coefficient_data`'s
-    values."""
-    # the fit through the knots by QR: 2.4x faster to build than the default csparse
-    # (15 vs 37 ms for 30 outputs), the same coefficients to round-off (issue 13)
-    return ca.interpolant("K", "bspline", [grid], values.ravel(), {"linear_solver": "qr"})
-
-
-def spline_function(grid, values, live, rows, spline: ca.Function | None = None) -> ca.Function:
-    """s -> (K2, K3) through the cubic B-spline of :func:`coefficient_data`'s values (or the
-    given ``spline`` of them)."""
-    spline = spline or coefficient_spline(grid, values)
+def spline_function(grid, values, live, rows) -> ca.Function:
+    """s -> (K2, K3) through the cubic spline of :func:`coefficient_data`'s values
+    (:class:`~.coefficient_spline.CoefficientSpline`)."""
+    spline = CoefficientSpline(values).function
     s = ca.SX.sym("s")
     # the spline is zero outside its grid: clamp s (between-node points may overshoot 1)
     K2s, K3s = row_matrices(spline(ca.fmin(ca.fmax(s, 0.0), 1.0)), live, rows)
@@ -354,42 +353,40 @@ class Transcription:
         # the state rows get hull rows between the check points (intervals.py)
         self._state = state_rows(self.template) if between == "vertex" else NO_STATE_ROWS
         if coefficients == "spline":
-            self._data = data = coefficient_data(dynamics, self.template)
-            self._r = data[3]
-            self._coefficients = lambda: spline_function(*data, spline=self._spline)
-            key_code = _data_digest(data, fractions, control, between, self._state)
+            self._data = coefficient_data(dynamics, self.template)
+            self._r = self._data[3]
+            self._spline = CoefficientSpline(self._data[1])
         else:
             K, self._data = coefficient_function(dynamics, self.template, coefficients), None
-            self._r, self._coefficients = (K.size_out(0)[0], K.size_out(1)[0]), lambda: K
-            key_code = self._interval
-        self._build(ipopt_options or {}, compile, coefficients, key_code)
+            self._r, self._K = (K.size_out(0)[0], K.size_out(1)[0]), K
+        self._build(ipopt_options or {}, compile, coefficients)
         self.build_seconds = time.perf_counter() - t0
 
-    def _build(self, options: dict, compile, coefficients: str, key_code) -> None:
-        """The Ipopt solver: from the cached library if there is one (then the CasADi graph
-        of the NLP is never built: 26 -> 4 ms on the elbow), else from the graph."""
+    def _build(self, options: dict, compile, coefficients: str) -> None:
+        """The Ipopt solver. With the spline coefficients: assembled from the per-interval
+        pieces of this problem's shape (:mod:`.pieces`: compiled once per shape, whatever
+        the path and N), the path entering as the coefficient spline's table. With the exact
+        ones: the whole NLP from its own cached library (keyed on the path), else from the
+        graph."""
         N, (r2, r3) = self.N, self._r
         linear = self.control == "linear"
         jerk_rows = (N * (self.points - 1) + 1) * r3 if linear else N * r3 * self.points
         self._ng = ((3 + linear + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
         self._options = IPOPT_OPTIONS | options
-        description = self._code_description(options, coefficients)
-        self._source = NlpSource(
-            lambda: self._graph[1], description, key_code, compile, lambda: self._derivatives
-        )
+        if self._data is not None:
+            self._shape = self._nlp_shape()
+            self._pieces = Pieces(self._shape, compile)
+            lookup, self._table_owner, self._table = self._pieces.lookup(self._spline)
+            self._assembly = IntervalDerivatives(self._shape, self._pieces.functions, lookup)
+            self._source = AssembledNlp(
+                lambda: self._graph[1], lambda: self._derivatives, self._pieces
+            )
+        else:
+            description = self._code_description(options, coefficients)
+            self._source = NlpSource(lambda: self._graph[1], description, self._interval, compile)
         self.solver, self._cold_code = self._source.solver("spctom", self._options)
         self._warm: tuple[ca.Function, str] | None = None
         self._multipliers: tuple | None = None
-
-    @functools.cached_property
-    def _spline(self) -> ca.Function:
-        """The coefficient spline (built only when the NLP's graph is)."""
-        return coefficient_spline(*self._data[:2])
-
-    @functools.cached_property
-    def _K(self) -> ca.Function:
-        """s -> the row coefficients (built only when the NLP's graph is)."""
-        return self._coefficients()
 
     @functools.cached_property
     def _interval(self) -> ca.Function:
@@ -410,7 +407,33 @@ class Transcription:
         return ca.Function("g", [w, p], [g])
 
     @functools.cached_property
+    def _nlp(self) -> tuple[NlpSymbols, dict, dict]:
+        """The NLP's symbols, nlpsol dict and derivative options; on compiled pieces, whose
+        graph holds no path data, shared by every NLP of the shape and N in this process
+        (:data:`_SHARED_GRAPHS`: the elbow's graph costs ~15 ms to build)."""
+        if self._data is None or not self._pieces.shared:
+            return self._build_nlp()
+        key = (str(self._pieces.library), self.N)  # its tables live in that library
+        if key not in _SHARED_GRAPHS:
+            _SHARED_GRAPHS[key] = self._build_nlp()
+            if len(_SHARED_GRAPHS) > SHARED_GRAPHS:
+                _SHARED_GRAPHS.popitem(last=False)
+        _SHARED_GRAPHS.move_to_end(key)
+        return _SHARED_GRAPHS[key]
+
+    def _build_nlp(self) -> tuple[NlpSymbols, dict, dict]:
+        symbols, nlp = self._build_graph()
+        return symbols, nlp, self._build_derivatives(symbols)
+
+    @property
     def _graph(self) -> tuple[NlpSymbols, dict]:
+        return self._nlp[0], self._nlp[1]
+
+    @property
+    def _derivatives(self) -> dict:
+        return self._nlp[2]
+
+    def _build_graph(self) -> tuple[NlpSymbols, dict]:
         """The NLP's CasADi graph: its symbols and the nlpsol dict."""
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", self.parameter_count)
@@ -420,43 +443,46 @@ class Transcription:
         assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
         return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
 
-    @functools.cached_property
-    def _derivatives(self) -> dict:
-        """nlpsol's ``jac_g`` and ``hess_lag`` of the graph, assembled interval by interval
-        (:mod:`.nlp_derivatives`) with the spline coefficients; with the exact ones, none
-        (CasADi differentiates the graph itself)."""
-        if self._data is None:
-            return {}
-        w, p, g = self.symbols
-        index = (np.asarray(v).astype(int) for v in self.layout.split(ca.DM(np.arange(w.numel()))))
-        steps, states, controls = index
-        columns = (steps.ravel(), states, controls.ravel())
-        shape = NlpShape(
+    def _nlp_shape(self) -> NlpShape:
+        index = (ca.DM(np.arange(self.layout.size)),)
+        steps, states, controls = (np.asarray(v).astype(int) for v in self.layout.split(*index))
+        return NlpShape(
             self.N,
             self.control,
             self._fractions,
             self._r,
             self._data[2],
-            columns,
+            (steps.ravel(), states, controls.ravel()),
             self._ng[0],
             self.between,
             tuple(self._state.tolist()),
         )
+
+    def _build_derivatives(self, symbols: NlpSymbols) -> dict:
+        """nlpsol's ``grad_f``, ``jac_g`` and ``hess_lag`` of the graph, assembled interval
+        by interval (:mod:`.nlp_derivatives`) with the spline coefficients; with the exact
+        ones, none (CasADi differentiates the graph itself)."""
+        if self._data is None:
+            return {}
+        w, p, g = symbols
         H, X, U = self.layout.split(w)
         prm, scale = self._row_parameters(p)
-        return IntervalDerivatives(shape, self._spline).functions(w, p, g, H, X, U, prm, scale)
+        return self._assembly.functions(w, p, g, H, X, U, prm, scale, p[-1])
 
     @property
     def parameter_count(self) -> int:
-        """mid-sums and ranges of the second- and third-order rows, a margin per interval."""
+        """mid-sums and ranges of the second- and third-order rows, a margin per interval,
+        and the slot of the path's coefficient table (:mod:`.pieces`; unused on the VM)."""
         r2, r3 = self._r
-        return 2 * r2 + 2 * r3 + self.N
+        return 2 * r2 + 2 * r3 + self.N + 1
 
     def rows(self, H, X, U, p) -> tuple[ca.MX, ca.MX, ca.MX]:
         """The defects, normalized torque rows and jerk rows of steps H, states X, controls U
         with the parameters p (:meth:`parameters`), each a column, backed off per interval."""
         N, r3 = self.N, self._r[1]
         prm, scale = self._row_parameters(p)
+        if self._data is not None:
+            return self._assembly.rows(H, X, U, prm, scale, p[-1])
         defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
         torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque, jerk))
         if self.control == "linear":  # the jerk at the last node (the others: a start row)
@@ -525,7 +551,8 @@ class Transcription:
         lo2, hi2, _ = second_order_bounds(limits)
         lo3, hi3, _ = third_order_bounds(limits)
         margins = np.broadcast_to(np.asarray(margin, float), (self.N,))
-        return np.r_[hi2 + lo2, hi2 - lo2, hi3 + lo3, hi3 - lo3, margins]
+        table = getattr(self, "_table", 0.0)
+        return np.r_[hi2 + lo2, hi2 - lo2, hi3 + lo3, hi3 - lo3, margins, table]
 
     def solve(
         self,
@@ -666,19 +693,6 @@ def _local_margins(local: np.ndarray, margin: float, ratios: np.ndarray, toleran
     out = local.copy()
     out[grow] = backed_off(margin + local[grow], 1 + LOCAL_GAIN * spread[grow], tolerance) - margin
     return out
-
-
-def _data_digest(data, fractions: np.ndarray, control: str, between: str, state) -> str:
-    """A hash of what defines the interval code besides this module's source (in the
-    description): the spline's knots, values and live outputs, the row counts, the check
-    points' fractions, the control's form, the rows between them and which are state rows.
-    As the serialized interval Function would, without building it."""
-    grid, values, live, rows = data
-    key = (rows, values.shape, control, between, tuple(np.asarray(state).tolist()))
-    digest = hashlib.sha256(repr(key).encode())
-    for array in (grid, values, live, fractions):
-        digest.update(np.ascontiguousarray(array).tobytes())
-    return digest.hexdigest()
 
 
 @functools.cache
