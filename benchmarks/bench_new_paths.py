@@ -82,8 +82,9 @@ def toppra_run(samples, s, constraints) -> float:
 
 
 def arm(name: str, args, rows: list) -> None:
-    import spctom_casadi as sc
     from bench_speed import ARMS, pinocchio_toppra, robots_root, smooth_limits
+
+    import spctom_casadi as sc
     from spctom_casadi.model.urdf import load_urdf
     from spctom_casadi.solvers.pctom import solve_pctom
     from spctom_casadi.solvers.transcription import solve_ipopt
