@@ -38,6 +38,7 @@ from spctom_casadi.model.files import (
     builtin_names,
     limit_set_names,
 )
+from spctom_casadi.model.joint_path import waypoint_path
 from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
 from spctom_casadi.solvers import METHODS
 from spctom_casadi.solvers.transcription import CONTROLS
@@ -117,7 +118,7 @@ def _add_problem(p: argparse.ArgumentParser, limits: bool = True) -> None:
         )
 
 
-def _problem(args) -> tuple[PathDynamics, object]:
+def _problem(args, compile="auto") -> tuple[PathDynamics, object]:
     """The problem the flags name, built as a batch job's is (:class:`Problem`); every file
     is read and checked before the dynamics are built."""
     problem = Problem(
@@ -134,7 +135,43 @@ def _problem(args) -> tuple[PathDynamics, object]:
     )
     robot = problem.load_robot()
     limits = problem.limits_for(robot) if hasattr(args, "limits") else None
-    return problem.dynamics(robot), limits
+    return problem.dynamics(robot, compile=compile), limits
+
+
+def cmd_compile(args) -> int:
+    """Compile, now, what a robot's plans run on: its path coefficients and the NLP pieces
+    of its problem shape (the limit kinds, the pseudo-jerk form), or with ``--retime n``
+    those of plain retiming with n joints. Every later path of that robot and shape then
+    plans compiled from its first run (docs/speed.md)."""
+    from spctom_casadi.solvers import compiled
+    from spctom_casadi.solvers.transcription import Transcription
+
+    if compiled.disabled() or compiled.compiler() is None:
+        print(
+            "error: nothing to compile: SPCTOM_NO_COMPILE is set or no C compiler (gcc, cc,"
+            " $CC) was found",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    if args.retime is not None:
+        from spctom_casadi.retime import kinematic_limits, kinematic_robot
+
+        n = args.retime
+        line = waypoint_path("compile", np.outer([0.0, 1.0], np.ones(n)))
+        dyn = PathDynamics(kinematic_robot(n), line, compile=True)
+        velocity = 1.0 if args.velocity else None
+        limits = kinematic_limits(n, velocity, 1.0, None if args.no_jerk else 1.0)
+    else:
+        dyn, limits = _problem(args, compile=True)
+    shapes = []
+    if limits.has_rates:
+        tr = Transcription(dyn, 20, limits=limits, compile=True, control=args.control)
+        shapes.append(f"NLP pieces ({'-'.join(tr.kinds)}, {args.control} pseudo-jerk)")
+    print(
+        f"compiled into {compiled.cache_dir()}: the path coefficients of robot "
+        f"{dyn.robot.name!r}" + "".join(f", the {s}" for s in shapes)
+    )
+    return 0
 
 
 def cmd_models(args) -> int:
@@ -393,6 +430,31 @@ def parser() -> argparse.ArgumentParser:
 
     add("models", "list built-in robots, paths and limit sets", "spctom models")
     p = add(
+        "compile",
+        "compile a robot's path coefficients and its NLP pieces now (e.g. in an install "
+        "script), so that every new path plans compiled from its first run",
+        "spctom compile --robot ur5.urdf --tip tool0 --limits-file ur5_limits.toml",
+    )
+    _add_problem(p)
+    p.add_argument(
+        "--control",
+        choices=CONTROLS,
+        default="linear",
+        help="the pseudo-jerk form to compile for (default linear)",
+    )
+    p.add_argument(
+        "--retime",
+        type=int,
+        metavar="JOINTS",
+        help="compile plain retiming (spctom retime) with this many joints instead",
+    )
+    p.add_argument(
+        "--velocity", action="store_true", help="with --retime: with joint velocity limits"
+    )
+    p.add_argument(
+        "--no-jerk", action="store_true", help="with --retime: without jerk limits (the PCTOM only)"
+    )
+    p = add(
         "coefficients",
         "print or export the path coefficients",
         "spctom coefficients --robot elbow --path parabolic --points 101 --csv c.csv",
@@ -480,6 +542,7 @@ def _add_batch(add) -> None:
 
 COMMANDS = {
     "models": cmd_models,
+    "compile": cmd_compile,
     "coefficients": cmd_coefficients,
     "solve": cmd_solve,
     "simulate": cmd_simulate,

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path as FsPath
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -275,3 +276,65 @@ def test_one_library_serves_every_path_of_a_robot(cache):
         libraries = sorted(p.name for p in cache.glob("*.so"))
         assert len(libraries) == 1 and libraries[0].startswith("robot_ur5_"), libraries
     assert np.max(np.abs(a.A)) > 0.1  # real coefficients compared
+
+
+@needs_cc
+def test_the_compiled_lookup_reads_the_splines_numbers(cache, problem):
+    # The C lookup of the NLP pieces against the virtual machine's (the CasADi B-spline
+    # differentiated by AD), at the points Ipopt visits: inside, at the knots, at both ends
+    # (where the clamp's derivative is 1/2) and outside (clamped: slope and curvature zero).
+    _, _, dyn, limits, _ = problem
+    vm = Transcription(dyn, 20, limits=limits, compile=False)
+    cc = Transcription(dyn, 20, limits=limits, compile=True)
+    assert (vm._pieces.code, cc._pieces.code) == ("virtual machine", "compiled")
+    s = np.r_[0.0, 1.0, -0.01, 1.02, 0.5, 1e-3 * np.arange(7), np.linspace(0.01, 0.99, 41)]
+    row = ca.DM(s).T
+    a = np.array(vm._assembly.lookup(row, vm._table))
+    b = np.array(cc._assembly.lookup(row, cc._table))
+    assert a.shape == b.shape == (3 * len(vm._shape.live), s.size)
+    # the same cubic pieces, once from B-spline nodes and once from their table: round-off
+    # of each output's largest value over the grid
+    scale = np.abs(a).max(axis=1, keepdims=True) + 1e-300
+    assert np.all(np.abs(a - b) <= 1e-10 * scale)
+    assert np.all(b[len(vm._shape.live) :, 2:4] == 0.0)  # outside: no slope, no curvature
+
+
+def test_a_straight_line_and_a_curve_are_one_shape(problem):
+    # On a straight joint line q'' = q''' = 0, so some row coefficients vanish on that path;
+    # they are live by construction all the same (transcription.live_outputs), so the line
+    # plans on the pieces compiled for any other path of the robot.
+    from spctom_casadi.retime import kinematic_limits, kinematic_robot
+
+    robot, limits = kinematic_robot(3), kinematic_limits(3, 2.0, 5.0, 50.0)
+    line = waypoint_path("line", np.outer([0.0, 1.0], [1.0, -0.5, 0.25]))
+    curve = waypoint_path("curve", [[0, 0, 0], [0.5, 0.3, -0.2], [1.0, -0.5, 0.25]])
+    keys = {
+        Transcription(sc.PathDynamics(robot, p), 20, limits=limits, compile=False)._source.key
+        for p in (line, curve)
+    }
+    assert len(keys) == 1
+
+
+@needs_cc
+def test_spctom_compile_builds_what_a_new_path_runs_on(cache, problem):
+    from spctom_casadi.cli import main
+
+    robot, _, _, limits, _ = problem
+    assert main(["compile", "--robot", "elbow", "--path", "parabolic"]) == 0
+    names = sorted(p.name.split("-")[0] for p in cache.glob("*.so"))
+    assert [n.split("_")[0] for n in names] == ["pieces", "robot"], names
+    circular = sc.PathDynamics(robot, sc.load_path("circular"))  # "auto": loads them
+    plan = Transcription(circular, 30, limits=limits).solve(
+        limits, stretch_to_limits(circular, limits)
+    )
+    assert (circular.code, plan.info.nlp_code) == ("compiled", "compiled")
+    assert main(["compile", "--retime", "4", "--velocity"]) == 0
+    assert len(list(cache.glob("*.so"))) == 4
+
+
+def test_spctom_compile_without_compiled_code_says_so(cache, monkeypatch, capsys):
+    from spctom_casadi.cli import main
+
+    monkeypatch.setenv("SPCTOM_NO_COMPILE", "1")
+    assert main(["compile"]) == 2
+    assert "nothing to compile" in capsys.readouterr().err

@@ -84,7 +84,7 @@ class Problem:
     def load_robot(self) -> Robot:
         return files.load_robot(self.robot_name, tip_link=self.tip)
 
-    def dynamics(self, robot: Robot | None = None) -> PathDynamics:
+    def dynamics(self, robot: Robot | None = None, compile="auto") -> PathDynamics:
         robot = robot or self.load_robot()
         if self.waypoints is not None:
             path = waypoint_path(self.name or "waypoints", self.waypoints)
@@ -96,6 +96,7 @@ class Problem:
             branch=self.branch,
             plan_friction=self.plan_friction,
             check_position_limits=self.check_position_limits,
+            compile=compile,
         )
 
     def limits_for(self, robot: Robot | PathDynamics) -> Limits:

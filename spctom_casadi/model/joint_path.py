@@ -16,6 +16,7 @@ and no way to take derivative data, which the IK interpolant needs; so we build 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -63,6 +64,12 @@ class PiecewisePath(JointPath):
     derivatives: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     info: dict = field(default_factory=dict)
 
+    @functools.cached_property
+    def _polynomials(self) -> tuple[np.ndarray, np.ndarray]:
+        """The knot intervals' lengths and polynomials (:func:`_interval_coefficients`)."""
+        h = np.diff(self.knots)
+        return h, _interval_coefficients(h, self.derivatives[:-1], self.derivatives[1:])
+
     def derivatives_on(self, s_grid) -> np.ndarray:
         """q, q', q'' and q''' on ``s_grid`` in numpy, shape (4, len(s), n).
 
@@ -74,8 +81,7 @@ class PiecewisePath(JointPath):
         times (1/h_i)^r.
         """
         s = np.asarray(s_grid, dtype=float).ravel()
-        h = np.diff(self.knots)
-        coeffs = _interval_coefficients(h, self.derivatives[:-1], self.derivatives[1:])
+        h, coeffs = self._polynomials
         i = np.searchsorted(self.knots[1:-1], s, side="right")
         inv_h = 1.0 / h[i]
         t = ((s - self.knots[i]) * inv_h)[:, None]  # as _piecewise forms it, bit for bit
@@ -127,6 +133,7 @@ def _identifier(name: str) -> str:
     return "_".join("".join(c if c.isalnum() else " " for c in name).split()) or "path"
 
 
+@functools.cache
 def _remainder_inverse(k: int) -> np.ndarray:
     """Inverse of ``A[i, l] = (k + l)! / (k + l - i)!`` (d^i/dt^i of t^(k+l) at t = 1), exactly
     (Gauss-Jordan in rationals: the entries are integers of a few hundred)."""

@@ -51,9 +51,11 @@ REGISTER = "spctom_register"
 
 # The coefficient lookup: s -> the live coefficients' values, first and second s-derivatives
 # (3 m), from the cubic pieces of the table in ``slot``. s is clamped to [0, 1] and the
-# derivatives weighted as CasADi differentiates fmin(fmax(s, 0), 1): 1 inside, 1/2 at 0 and
-# 1 (the ties), 0 outside (the second derivative by the square of that weight), so that it
-# gives the virtual machine's numbers (spline_taylor_function).
+# derivatives weighted as CasADi's AD differentiates fmin(fmax(s, 0), 1) twice: the slope by
+# 1 inside, 1/2 at 0 and 1 (the ties), 0 outside; the curvature the same but for 1/4 at
+# s = 1 (the tie of the outer fmin enters squared, that of the inner fmax once; measured).
+# So the lookup gives the virtual machine's numbers (spline_taylor_function) everywhere,
+# and the compiled and the VM plans share every Ipopt iterate to round-off.
 LOOKUP_SOURCE = """
 /* spctom_casadi: the coefficient lookup and its table registry (solvers/pieces.py) */
 #define SPCTOM_LIVE %(live)d
@@ -73,7 +75,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* spctom_kd_sparsity_out(casadi_int i) {
 }
 CASADI_SYMBOL_EXPORT int spctom_kd(const casadi_real** arg, casadi_real** res,
                                    casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real s = arg[0] ? arg[0][0] : 0, t, u, weight;
+  casadi_real s = arg[0] ? arg[0][0] : 0, t, u, weight, curving;
   casadi_int slot = arg[1] ? (casadi_int) arg[1][0] : 0, j, k, n;
   const casadi_real* c;
   casadi_real* out = res[0];
@@ -85,6 +87,7 @@ CASADI_SYMBOL_EXPORT int spctom_kd(const casadi_real** arg, casadi_real** res,
   }
   n = spctom_pieces[slot];
   weight = (s > 0 && s < 1) ? 1 : ((s == 0 || s == 1) ? 0.5 : 0);
+  curving = s == 1 ? 0.25 : weight;
   u = (s < 0 ? 0 : (s > 1 ? 1 : s)) * n;
   j = (casadi_int) u;
   if (j > n - 1) j = n - 1;
@@ -95,7 +98,7 @@ CASADI_SYMBOL_EXPORT int spctom_kd(const casadi_real** arg, casadi_real** res,
     casadi_real c2 = c[2 * SPCTOM_LIVE + k], c3 = c[3 * SPCTOM_LIVE + k];
     out[k] = c0 + t * (c1 + t * (c2 + t * c3));
     out[SPCTOM_LIVE + k] = weight * n * (c1 + t * (2 * c2 + 3 * t * c3));
-    out[2 * SPCTOM_LIVE + k] = weight * weight * n * n * (2 * c2 + 6 * t * c3);
+    out[2 * SPCTOM_LIVE + k] = curving * n * n * (2 * c2 + 6 * t * c3);
   }
   return 0;
 }

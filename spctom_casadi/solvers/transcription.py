@@ -58,7 +58,7 @@ import hashlib
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import SimpleNamespace
 from typing import NamedTuple
@@ -75,7 +75,7 @@ from spctom_casadi.problem.constraints import (
     third_order,
     third_order_bounds,
 )
-from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
 from spctom_casadi.problem.limits import Limits
 from spctom_casadi.solvers import intervals, nlp_derivatives
 from spctom_casadi.solvers.certify import (
@@ -238,15 +238,36 @@ def coefficient_function(
 
 def coefficient_data(dyn: PathDynamics, limits: Limits, knots: int = KNOTS):
     """The spline's data: the knots, the exact row coefficients on them (knots x outputs) of
-    the outputs that are not identically zero, their indices, and the row counts (r2, r3)."""
+    the outputs that are not zero by construction (:func:`live_outputs`), their indices,
+    and the row counts (r2, r3)."""
     grid = np.linspace(0.0, 1.0, knots)
     K2, K3 = _row_matrices(dyn.evaluate(grid), limits, lambda *c: np.stack(c, axis=2))
     flat = np.concatenate([K2.reshape(knots, -1), K3.reshape(knots, -1)], axis=1)
-    # Only the coefficients that are not identically zero (no friction: S, e, f; joint
-    # velocity rows: P, R) go through the spline; the zeros stay constants, so the interval
-    # expressions and their derivatives drop those terms (a 6-axis arm: 84 -> 42 outputs).
-    live = np.flatnonzero(np.any(flat != 0.0, axis=0))
+    live = live_outputs(dyn, limits)
+    dead = np.setdiff1d(np.arange(flat.shape[1]), live)
+    if np.any(flat[:, dead] != 0.0):  # a row form changed without live_outputs
+        raise AssertionError("a coefficient taken for zero by construction is not zero")
     return grid, flat[:, live], live, (K2.shape[1], K3.shape[1])
+
+
+def live_outputs(dyn: PathDynamics, limits: Limits) -> np.ndarray:
+    """The row coefficients that are not zero by construction (no friction: S, e, f; joint
+    velocity rows: P, R; the slope column of the rows that are no state rows): only these go
+    through the spline, the zeros stay constants, so the interval expressions and their
+    derivatives drop those terms (a 6-axis arm: 84 -> 42 outputs). Read off the rows of
+    generic path quantities (random, nonzero; friction only where it is planned), not off
+    the path: a path on which a coefficient happens to vanish (a joint that does not move,
+    a straight line's q'') has the same NLP shape, and so the same compiled pieces, as any
+    other (:mod:`.pieces`)."""
+    rng = np.random.default_rng(0)
+    generic = {f.name: rng.uniform(0.5, 1.5, (3, dyn.n)) for f in fields(Coefficients)}
+    generic |= {"s": np.array([0.25, 0.5, 0.75])}
+    generic |= {k: rng.uniform(0.5, 1.5, (3, 3)) for k in ("dr", "ddr")}
+    if not dyn.plan_friction:
+        generic |= {k: np.zeros((3, dyn.n)) for k in ("Fc", "Fv", "dFv")}
+    K2, K3 = _row_matrices(Coefficients(**generic), limits, lambda *c: np.stack(c, axis=2))
+    flat = np.concatenate([K2.reshape(3, -1), K3.reshape(3, -1)], axis=1)
+    return np.flatnonzero(np.any(flat != 0.0, axis=0))
 
 
 def spline_function(grid, values, live, rows) -> ca.Function:
