@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import spctom_casadi as sc
-from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.model.joint_path import JointPath, waypoint_path
 from spctom_casadi.problem.dynamics import FIELDS
 from spctom_casadi.solvers import compiled, intervals, nlp_derivatives, pieces
 from spctom_casadi.solvers.quintic import stretch_to_limits
@@ -306,7 +306,7 @@ def test_a_straight_line_and_a_curve_are_one_shape(problem):
     from spctom_casadi.retime import kinematic_limits, kinematic_robot
 
     robot, limits = kinematic_robot(3), kinematic_limits(3, 2.0, 5.0, 50.0)
-    line = waypoint_path("line", np.outer([0.0, 1.0], [1.0, -0.5, 0.25]))
+    line = JointPath("line", lambda s: s * ca.DM([1.0, -0.5, 0.25]))  # q'' = 0 exactly
     curve = waypoint_path("curve", [[0, 0, 0], [0.5, 0.3, -0.2], [1.0, -0.5, 0.25]])
     keys = {
         Transcription(sc.PathDynamics(robot, p), 20, limits=limits, compile=False)._source.key
