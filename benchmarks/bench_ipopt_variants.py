@@ -58,7 +58,6 @@ import numpy as np
 import spctom_casadi as sc
 from spctom_casadi.solvers import intervals, transcription
 from spctom_casadi.solvers.compiled import NlpSource
-from spctom_casadi.solvers.intervals import end_rows_function
 from spctom_casadi.solvers.quintic import quintic_trajectory
 from spctom_casadi.solvers.transcription import (
     IPOPT_OPTIONS,
@@ -72,7 +71,8 @@ sys.path.insert(0, str(FsPath(__file__).resolve().parent))  # robustness.py, for
 class ScaledSteps(Transcription):
     """h = h_ref * eta (h_ref = T_guess / N, a parameter); u = v / h_ref; minimize sum(eta)."""
 
-    def _build(self, options, compile, coefficients, key_code) -> None:
+    def _build(self, options, compile, coefficients) -> None:
+        self._setup_pieces(False)  # the rows below: on the virtual machine, CasADi's AD
         N = self.N
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", self.parameter_count + 1)  # ..., margins, h_ref
@@ -114,7 +114,8 @@ class FreeSteps(Transcription):
 
     rho = 2.0
 
-    def _build(self, options, compile, coefficients, key_code) -> None:
+    def _build(self, options, compile, coefficients) -> None:
+        self._setup_pieces(False)  # the rows below: on the virtual machine, CasADi's AD
         N = self.N
         w = ca.MX.sym("w", self.layout.size + 1)
         hbar = w[-1]
@@ -262,7 +263,8 @@ class StartTorqueRows(TimedTranscription):
     """The default NLP without the torque rows at the midpoints (only at the interval
     starts; the torque-rate rows still at start and midpoint): fewer rows in the KKT system."""
 
-    def _build(self, options, compile, coefficients, key_code) -> None:
+    def _build(self, options, compile, coefficients) -> None:
+        self._setup_pieces(False)  # the rows below: on the virtual machine, CasADi's AD
         N, (r2, r3) = self.N, self._r
         self._ng = (5 * N - 1, N * r2, (N * (self.points - 1) + 1) * r3)
         self._options = IPOPT_OPTIONS | options
@@ -271,15 +273,9 @@ class StartTorqueRows(TimedTranscription):
         self._warm, self._multipliers = None, None
 
     def rows(self, H, X, U, p):
-        N, (r2, r3) = self.N, self._r
-        cuts = np.cumsum([0, r2, r2, r3, r3])
-        prm = [ca.repmat(p[cuts[k] : cuts[k + 1]], 1, N) for k in range(4)]
-        defect, torque, jerk = self._interval.map(N)(X[:, :-1], X[:, 1:], U, H, *prm)
-        scale = ca.reshape(1 / (1 - p[cuts[-1] : cuts[-1] + N]), 1, N)
-        torque, jerk = (ca.vec(v * ca.repmat(scale, v.size1(), 1)) for v in (torque[:r2, :], jerk))
-        end = end_rows_function(self._K, r3)
-        jerk = ca.vertcat(jerk, scale[-1] * end(X[:, -1], prm[2][:, 0], prm[3][:, 0]))
-        return ca.vec(defect), torque, jerk
+        N, r2 = self.N, self._r[0]
+        defect, torque, jerk = super().rows(H, X, U, p)
+        return defect, ca.vec(ca.reshape(torque, -1, N)[:r2, :]), jerk
 
 
 def patched(module, name: str, value):

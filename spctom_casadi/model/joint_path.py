@@ -85,12 +85,12 @@ class PiecewisePath(JointPath):
         i = np.searchsorted(self.knots[1:-1], s, side="right")
         inv_h = 1.0 / h[i]
         t = ((s - self.knots[i]) * inv_h)[:, None]  # as _piecewise forms it, bit for bit
-        poly = coeffs.transpose(1, 0, 2)  # (2k, m - 1, n): the monomials in t, lowest first
+        poly = coeffs[i].transpose(1, 0, 2)  # (2k, len(s), n): the monomials in t, lowest first
         out = np.zeros((4, s.size, poly.shape[2]))
         for r in range(min(4, poly.shape[0])):
-            value = poly[-1, i]
+            value = poly[-1]
             for lvl in range(poly.shape[0] - 2, -1, -1):  # high-order terms added last
-                value = poly[lvl, i] + t * value
+                value = poly[lvl] + t * value
             out[r] = value * (inv_h**r)[:, None]
             poly = poly[1:] * np.arange(1, poly.shape[0])[:, None, None]  # d/dt
         return out

@@ -1,24 +1,26 @@
-"""Compiled C code of CasADi Functions (the NLP's, the path dynamics'), cached as libraries.
+"""Compiled C code of CasADi Functions, cached as libraries.
 
-The CasADi virtual machine spends most of an Ipopt iteration of the elbow NLP (N = 200) in the
-constraint Jacobian and the Hessian of the Lagrangian, and 40-100 us per s-point in the exact
-path coefficients of a 6- or 7-axis arm; the same Functions generated as C and compiled are
-3-5x (NLP) and 15-50x (coefficients) faster (benchmarks/bench_speed.py). Compiling costs
-seconds (gcc on 0.4-6 MB of C), so a library is built once and kept in a user cache folder,
-``$XDG_CACHE_HOME/spctom_casadi`` (else ``~/.cache/spctom_casadi``), named by a key that
-hashes everything that defines the generated code: the caller's description (robot, path, N,
-limit kinds, the source of the code that assembles the NLP), the serialized CasADi Function
-(which holds the path and the coefficient data), the CasADi version, the compiler flags and
-this module's format.
+The CasADi virtual machine spends most of an Ipopt iteration in the NLP's constraint Jacobian
+and Hessian of the Lagrangian, and 40-100 us per s-point in the exact path coefficients of a
+6- or 7-axis arm; the same Functions generated as C and compiled are 3-5x (NLP) and 15-50x
+(coefficients) faster (benchmarks/bench_speed.py). Compiling costs seconds, so a library is
+built once and kept in a user cache folder, ``$XDG_CACHE_HOME/spctom_casadi`` (else
+``~/.cache/spctom_casadi``), named by a key that hashes everything that defines the
+generated code: the caller's description, the serialized CasADi Functions (or a text that
+stands for them: the sources that write them), the CasADi version, the compiler flags and
+this module's format. The default libraries hold no path data (docs/speed.md): one per robot
+(:class:`~spctom_casadi.problem.dynamics.PathDynamics`' robot stage) and one per problem shape
+(:mod:`~spctom_casadi.solvers.pieces`, the NLP's per-interval Functions); only the NLP of the
+exact coefficients is compiled per path (:class:`NlpSource`).
 
 Modes (``compile=`` of :class:`~spctom_casadi.solvers.transcription.Transcription` and
 :class:`~spctom_casadi.problem.dynamics.PathDynamics`):
 
 - ``"auto"`` (default): load the cached library if it exists; otherwise run on the virtual
-  machine now, and if this problem was seen before (a marker file in the cache), compile in
-  the background (a detached gcc) so that the next run loads it: what is used twice gets
-  compiled, a one-off problem (a study's sweep, a test) costs nothing, and no run ever waits
-  for gcc (the second run pays 0.1-0.4 s for writing the C).
+  machine now and compile in the background (a detached gcc) so that the next run loads it:
+  at the first use of a library that serves every path (``first_use``), at the second use of
+  a path's own (a marker file in the cache). No run ever waits for gcc, and a one-off path
+  starts no compile of its own.
 - ``True``: compile now if not cached (seconds), then load.
 - ``False``: the virtual machine only.
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from spctom_casadi.solvers import intervals
 from spctom_casadi.solvers.intervals import (
     STATES,
     end_rows,
@@ -95,9 +96,12 @@ def piece_description(shape: NlpShape) -> str:
     live = hashlib.sha256(np.asarray(shape.live, np.int64).tobytes()).hexdigest()[:10]
     state = "-".join(str(i) for i in shape.state) or "none"
     r2, r3 = shape.rows
+    # the smoothings are read when the pieces are built: a run that sets them otherwise
+    # (benchmarks/bench_ipopt_variants.py) gets its own library
+    eps = f"{intervals.VERTEX_EPSILON:g}-{intervals.HULL_EPSILON:g}"
     return (
         f"pieces_{shape.control}_{shape.between}_r{r2}x{r3}_live{len(shape.live)}-{live}"
-        f"_state{state}_f{fractions}"
+        f"_state{state}_f{fractions}_eps{eps}"
     )
 
 

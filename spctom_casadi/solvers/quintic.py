@@ -203,6 +203,7 @@ def stretch_to_limits(
     max_time: float | None = None,
     rtol: float = 1e-4,
     samples: int = 4001,
+    certify: bool = True,
 ) -> Trajectory:
     """The fastest quintic within the torque (and jerk) limits, by bisection on t_q.
 
@@ -211,6 +212,8 @@ def stretch_to_limits(
     at a relative width ``rtol``; the result is the upper (feasible) end, densely certified
     (a few 0.1 % stretches absorb the grid-to-dense difference). Raises PlanningError
     (INFEASIBLE) when even a very slow quintic breaks a limit (gravity alone too heavy).
+    ``certify=False``: the upper end as it is, not densely checked (a starting point for
+    another solver, which certifies its own plan).
     """
     start = time.perf_counter()
     u = np.linspace(0.0, 1.0, samples)
@@ -230,6 +233,9 @@ def stretch_to_limits(
     bracket = (lo, hi)
     if progress:
         progress(f"quintic: the fastest within the limits, t_q in [{lo:.5g}, {hi:.5g}] s")
+    if not certify:
+        info = QuinticInfo(duration_source="stretch_to_limits (bisection)", bracket=bracket)
+        return quintic_trajectory(dynamics, limits, hi, intervals, info)
     for k in range(STRETCHES):
         info = QuinticInfo(duration_source="stretch_to_limits (bisection)", bracket=bracket)
         traj = quintic_trajectory(dynamics, limits, hi, intervals, info)

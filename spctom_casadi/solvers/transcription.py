@@ -33,7 +33,9 @@ it may jump there (constant, jump), else at the last node. Each constraint is no
 ``(2 v - (hi + lo)) / (hi - lo)`` in [-1 + m_k, 1 - m_k] on interval k, with the ranges and
 margins m_k as NLP *parameters*: a solve with other limits reuses the built solver. The
 interval expressions are :mod:`.intervals`'; with the spline coefficients (the default) the
-NLP's Jacobian and Hessian are assembled interval by interval (:mod:`.nlp_derivatives`).
+NLP's rows, Jacobian and Hessian are assembled interval by interval (:mod:`.nlp_derivatives`)
+from per-interval Functions compiled once per problem shape, whatever the path and N
+(:mod:`.pieces`); the path enters as its coefficient spline's table (:mod:`.coefficient_spline`).
 
 Between-node safety (decision): interior check points (default 1, the midpoint) whose rows
 are vertex rows (``between="vertex"``, :mod:`.intervals`: they bound the parabola through
@@ -55,6 +57,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
@@ -104,7 +107,8 @@ CONTROLS = ("linear", "constant", "jump")
 # NLP graphs on compiled pieces kept per process, by (library, N): a new path of a shape
 # planned before builds none (the graph and its derivatives hold no path data)
 SHARED_GRAPHS = 8
-_SHARED_GRAPHS: OrderedDict[tuple[str, int], tuple] = OrderedDict()
+_SHARED_GRAPHS: OrderedDict[tuple[str, int], dict] = OrderedDict()
+_SHARED_LOCK = threading.RLock()  # re-entered: the derivatives are built on the graph
 # Re-solves with a back-off local to the intervals whose dense check fails, before the
 # certificate's uniform back-off (which costs the whole motion the worst interval's excess:
 # elbow parabolic medium, linear form, N = 60: T +0.47 % uniform, +0.02 % local). Each is a
@@ -395,10 +399,7 @@ class Transcription:
         self._ng = ((3 + linear + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
         self._options = IPOPT_OPTIONS | options
         if self._data is not None:
-            self._shape = self._nlp_shape()
-            self._pieces = Pieces(self._shape, compile)
-            lookup, self._table_owner, self._table = self._pieces.lookup(self._spline)
-            self._assembly = IntervalDerivatives(self._shape, self._pieces.functions, lookup)
+            self._setup_pieces(compile)
             self._source = AssembledNlp(
                 lambda: self._graph[1], lambda: self._derivatives, self._pieces
             )
@@ -427,35 +428,33 @@ class Transcription:
         w, p, g = self.symbols
         return ca.Function("g", [w, p], [g])
 
-    @functools.cached_property
-    def _nlp(self) -> tuple[NlpSymbols, dict, dict]:
-        """The NLP's symbols, nlpsol dict and derivative options; on compiled pieces, whose
-        graph holds no path data, shared by every NLP of the shape and N in this process
-        (:data:`_SHARED_GRAPHS`: the elbow's graph costs ~15 ms to build)."""
+    def _shared(self, part: str, build: Callable[[], object]):
+        """``build()``, or on compiled pieces, whose graph holds no path data, the one
+        ``part`` ("graph" or "derivatives") every NLP of this shape and N in this process
+        shares (:data:`_SHARED_GRAPHS`: the elbow's graph and derivatives cost ~15 ms)."""
         if self._data is None or not self._pieces.shared:
-            return self._build_nlp()
+            return build()
         key = (str(self._pieces.library), self.N)  # its tables live in that library
-        if key not in _SHARED_GRAPHS:
-            _SHARED_GRAPHS[key] = self._build_nlp()
+        with _SHARED_LOCK:  # batch jobs may plan in threads
+            entry = _SHARED_GRAPHS.setdefault(key, {})
+            _SHARED_GRAPHS.move_to_end(key)
             if len(_SHARED_GRAPHS) > SHARED_GRAPHS:
                 _SHARED_GRAPHS.popitem(last=False)
-        _SHARED_GRAPHS.move_to_end(key)
-        return _SHARED_GRAPHS[key]
+            if part not in entry:
+                entry[part] = build()
+            return entry[part]
 
-    def _build_nlp(self) -> tuple[NlpSymbols, dict, dict]:
-        symbols, nlp = self._build_graph()
-        return symbols, nlp, self._build_derivatives(symbols)
-
-    @property
+    @functools.cached_property
     def _graph(self) -> tuple[NlpSymbols, dict]:
-        return self._nlp[0], self._nlp[1]
+        """The NLP's CasADi graph: its symbols and the nlpsol dict."""
+        return self._shared("graph", self._build_graph)
 
-    @property
+    @functools.cached_property
     def _derivatives(self) -> dict:
-        return self._nlp[2]
+        """nlpsol's derivative options of the graph (:meth:`_build_derivatives`)."""
+        return self._shared("derivatives", lambda: self._build_derivatives(self.symbols))
 
     def _build_graph(self) -> tuple[NlpSymbols, dict]:
-        """The NLP's CasADi graph: its symbols and the nlpsol dict."""
         w = ca.MX.sym("w", self.layout.size)
         p = ca.MX.sym("p", self.parameter_count)
         H, X, U = self.layout.split(w)
@@ -463,6 +462,14 @@ class Transcription:
         g = ca.vertcat(defect, ca.vec(H[1:] - H[:-1]), torque, jerk)
         assert (g.numel(), torque.numel(), jerk.numel()) == (sum(self._ng), *self._ng[1:])
         return NlpSymbols(w, p, g), {"x": w, "p": p, "f": ca.sum2(H), "g": g}
+
+    def _setup_pieces(self, compile) -> None:
+        """The per-interval pieces of this NLP's shape, the lookup of this path's spline
+        coefficients and the assembly of both (the spline coefficients only)."""
+        self._shape = self._nlp_shape()
+        self._pieces = Pieces(self._shape, compile)
+        lookup, self._table_owner, self._table = self._pieces.lookup(self._spline)
+        self._assembly = IntervalDerivatives(self._shape, self._pieces.functions, lookup)
 
     def _nlp_shape(self) -> NlpShape:
         index = (ca.DM(np.arange(self.layout.size)),)
@@ -753,7 +760,9 @@ def initial_guess(dynamics: PathDynamics, limits: Limits, guess) -> Trajectory:
     if guess == "quintic":
         from spctom_casadi.solvers.quintic import stretch_to_limits
 
-        return stretch_to_limits(dynamics, limits)
+        # a start, not a plan: the Ipopt plan is certified (the quintic's own dense check
+        # and the finer bisection grid cost ~25 ms on a 6-axis arm, half a toppra plan)
+        return stretch_to_limits(dynamics, limits, samples=2001, certify=False)
     if guess == "pctom":
         from spctom_casadi.solvers.pctom import solve_pctom
 
