@@ -226,7 +226,9 @@ def test_two_processes_building_the_same_library_at_once(cache):
     outs = [job.communicate(timeout=300)[0].split() for job in jobs]
     assert [job.returncode for job in jobs] == [0, 0]
     assert [o[0] for o in outs] == ["compiled", "compiled"] and outs[0][1] == outs[1][1]
-    assert len(list(cache.glob("*.so"))) == 1 and not list(cache.glob(".*"))
+    # the robot stage and the (Cartesian) path stage: a library each
+    assert sorted(p.name.split("_")[0] for p in cache.glob("*.so")) == ["path", "robot"]
+    assert not list(cache.glob(".*"))
 
 
 @needs_cc
@@ -236,7 +238,8 @@ def test_auto_compiles_the_robot_on_its_first_use_in_the_background(cache, probl
     builds = []
 
     def spy(functions, key, background, **source):
-        builds.append(background)
+        if key.startswith("robot_"):  # (the path stage: compiled at its second use)
+            builds.append(background)
         return build(functions, key, background, **source)
 
     build = compiled.build_library
@@ -252,7 +255,7 @@ def test_auto_compiles_the_robot_on_its_first_use_in_the_background(cache, probl
     assert other.code == "compiled" and builds == [True]
     s = np.linspace(0.0, 1.0, 101)
     assert np.allclose(first.evaluate(s).c, again.evaluate(s).c, rtol=1e-12, atol=1e-12)
-    assert len(list(cache.glob("*.so"))) == 1 and not list(cache.glob(".*.so"))
+    assert len(list(cache.glob("robot_*.so"))) == 1 and not list(cache.glob(".*.so"))
 
 
 @needs_cc
@@ -322,14 +325,15 @@ def test_spctom_compile_builds_what_a_new_path_runs_on(cache, problem):
     robot, _, _, limits, _ = problem
     assert main(["compile", "--robot", "elbow", "--path", "parabolic"]) == 0
     names = sorted(p.name.split("-")[0] for p in cache.glob("*.so"))
-    assert [n.split("_")[0] for n in names] == ["pieces", "robot"], names
+    # the robot, its shape's NLP pieces, and the given (Cartesian) path's own stage
+    assert [n.split("_")[0] for n in names] == ["path", "pieces", "robot"], names
     circular = sc.PathDynamics(robot, sc.load_path("circular"))  # "auto": loads them
     plan = Transcription(circular, 30, limits=limits).solve(
         limits, stretch_to_limits(circular, limits)
     )
     assert (circular.code, plan.info.nlp_code) == ("compiled", "compiled")
     assert main(["compile", "--retime", "4", "--velocity"]) == 0
-    assert len(list(cache.glob("*.so"))) == 4
+    assert len(list(cache.glob("*.so"))) == 5  # a spline's path stage is numpy: not compiled
 
 
 def test_spctom_compile_without_compiled_code_says_so(cache, monkeypatch, capsys):

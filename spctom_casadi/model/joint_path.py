@@ -66,9 +66,11 @@ class PiecewisePath(JointPath):
 
     @functools.cached_property
     def _polynomials(self) -> tuple[np.ndarray, np.ndarray]:
-        """The knot intervals' lengths and polynomials (:func:`_interval_coefficients`)."""
+        """The knot intervals' lengths and polynomials (:func:`_interval_coefficients`),
+        monomial by monomial: (2k, m - 1, n)."""
         h = np.diff(self.knots)
-        return h, _interval_coefficients(h, self.derivatives[:-1], self.derivatives[1:])
+        coeffs = _interval_coefficients(h, self.derivatives[:-1], self.derivatives[1:])
+        return h, np.ascontiguousarray(coeffs.transpose(1, 0, 2))  # (2k, m - 1, n)
 
     def derivatives_on(self, s_grid) -> np.ndarray:
         """q, q', q'' and q''' on ``s_grid`` in numpy, shape (4, len(s), n).
@@ -85,14 +87,15 @@ class PiecewisePath(JointPath):
         i = np.searchsorted(self.knots[1:-1], s, side="right")
         inv_h = 1.0 / h[i]
         t = ((s - self.knots[i]) * inv_h)[:, None]  # as _piecewise forms it, bit for bit
-        poly = coeffs[i].transpose(1, 0, 2)  # (2k, len(s), n): the monomials in t, lowest first
+        poly = coeffs[:, i]  # (2k, len(s), n): the monomials in t, lowest first
+        top = poly.shape[0] - 1
         out = np.zeros((4, s.size, poly.shape[2]))
-        for r in range(min(4, poly.shape[0])):
-            value = poly[-1]
-            for lvl in range(poly.shape[0] - 2, -1, -1):  # high-order terms added last
-                value = poly[lvl] + t * value
+        for r in range(min(4, top + 1)):
+            # the r-th t-derivative by Horner on c_j perm(j, r), high-order terms added last
+            value = poly[top] * math.perm(top, r)
+            for lvl in range(top - 1, r - 1, -1):
+                value = (poly[lvl] * math.perm(lvl, r) if r else poly[lvl]) + t * value
             out[r] = value * (inv_h**r)[:, None]
-            poly = poly[1:] * np.arange(1, poly.shape[0])[:, None, None]  # d/dt
         return out
 
 

@@ -171,9 +171,12 @@ class PathDynamics:
     joint, the s and the excess); False plans regardless.
 
     ``compile``: the robot stage of the numeric coefficients (module docstring) as compiled
-    C, one library per robot (:func:`robot_code`: ``"auto"`` loads the cached library or
-    starts its compile in the background, ``True`` compiles now, ``False`` never);
-    ``self.code`` says which one runs.
+    C, one library per robot (``"auto"`` loads the cached library or starts its compile in
+    the background at the robot's first use, ``True`` compiles now, ``False`` never);
+    ``self.code`` says which one runs. A path stage that is not a spline's numpy (a
+    Cartesian path through the IK, a pose path's tool point) is the path's own code: its
+    library is compiled at the path's second use ("auto"); ``self.path_code`` says which
+    runs (None: numpy).
     """
 
     def __init__(
@@ -202,7 +205,8 @@ class PathDynamics:
         self.plan_friction = plan_friction
         self._dr = self._tool_velocity()
         self._spline = isinstance(path, PiecewisePath)  # its path stage runs in numpy
-        self._path_vm = self._path_stage_function()
+        self.path_code = None  # a spline's path stage: numpy
+        self._path_vm = self._path_stage_function(compile)
         functions, self.code = self._robot_stage(compile)
         self._robot_stage, self._mass = _OnGrid(functions[0]), _OnGrid(functions[1])
         self._memo: OrderedDict[int, Coefficients] = OrderedDict()
@@ -318,7 +322,7 @@ class PathDynamics:
         fns, key = stages[description]
         return compiled.compiled_functions(fns, description, compile, first_use=True, key=key)
 
-    def _path_stage_function(self) -> _OnGrid | None:
+    def _path_stage_function(self, compile) -> _OnGrid | None:
         """What of the path stage runs on the virtual machine, s -> one column: [q; q'; q'';
         q'''] (not for a spline: numpy gives them), then [dr/ds; d2r/ds2] when the path has
         a tool point of its own; None when nothing does. Taken from :attr:`function`'s
@@ -326,14 +330,21 @@ class PathDynamics:
         keeps only what these outputs need)."""
         if self._spline and self._tool_source != "path":
             return None
-        outputs = self.function.call([self.s])
-        parts = ([] if self._spline else outputs[:4]) + (
-            outputs[-2:] if self._tool_source == "path" else []
-        )
-        if not parts:
-            return None
+        parts = []
+        if not self._spline:
+            q = [self.q_expr]
+            for _ in range(3):
+                q.append(ca.jacobian(q[-1], self.s))
+            parts += q
+        if self._tool_source == "path":
+            parts += [self._dr, ca.jacobian(self._dr, self.s)]
         stacked = ca.densify(ca.vertcat(*parts))
-        return _OnGrid(ca.Function("path_stage", [self.s], [stacked]))
+        fn = ca.Function("path_stage", [self.s], [stacked], {"cse": True})
+        # the path's own code: compiled at its second use, as any code that holds a path
+        # (a Cartesian path through the IK runs 5-10 us per point on the virtual machine)
+        description = f"path_{self.robot.name}_{self.path.name}_{self.branch}"
+        (fn,), self.path_code = compiled.compiled_functions([fn], description, compile)
+        return _OnGrid(fn)
 
     def _robot_stage_functions(self) -> list[ca.Function]:
         """The robot stage (module docstring): [q; q'; q''; q'''] -> the stacked
