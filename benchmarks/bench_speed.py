@@ -142,7 +142,9 @@ def elbow(args) -> None:
     robot, path = sc.load_robot("elbow"), sc.load_path("parabolic")
     limits = sc.load_limits("elbow", "medium")
     torque = sc.load_limits("elbow").torque_only()
-    dyn = sc.PathDynamics(robot, path)
+    # compiled now: the PCTOM row below times this object (a user whose cache holds the
+    # robot's and the path's libraries; in a new cache "auto" would run it on the VM)
+    dyn = sc.PathDynamics(robot, path, compile=True)
     co = dyn.evaluate(np.linspace(0.0, 1.0, 1001))
     top = toppra_solver(co, torque, True)
     T_top = top()
