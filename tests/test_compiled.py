@@ -342,3 +342,32 @@ def test_spctom_compile_without_compiled_code_says_so(cache, monkeypatch, capsys
     monkeypatch.setenv("SPCTOM_NO_COMPILE", "1")
     assert main(["compile"]) == 2
     assert "nothing to compile" in capsys.readouterr().err
+
+
+@needs_cc
+def test_auto_starts_the_pieces_compile_at_a_shapes_first_use(cache, problem, monkeypatch):
+    # The NLP pieces serve every path of a shape: worth gcc at the first use ("auto"), in the
+    # background (that plan runs on the virtual machine), started once per process.
+    robot, path, dyn, limits, guess = problem
+    builds = []
+
+    def spy(functions, key, background, **source):
+        if key.startswith("pieces_"):
+            builds.append(background)
+        return build(functions, key, background, **source)
+
+    build = compiled.build_library
+    monkeypatch.setattr(compiled, "build_library", spy)
+    first = Transcription(dyn, 20, limits=limits)
+    assert first._pieces.code == "virtual machine" and builds == [True]
+    Transcription(dyn, 30, limits=limits)  # compiling (or done): not started again
+    assert builds == [True]
+    deadline = time.monotonic() + 300  # a detached gcc on a loaded 2-core machine
+    while not list(cache.glob("pieces_*.so")) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    circular = sc.PathDynamics(robot, sc.load_path("circular"), compile=False)
+    a = Transcription(circular, 20, limits=limits)
+    b = Transcription(dyn, 20, limits=limits)
+    assert (a._pieces.code, b._pieces.code) == ("compiled", "compiled")
+    # the graph holds no path data: one per library and N, shared by both paths' NLPs
+    assert a._graph is b._graph and a._table != b._table
