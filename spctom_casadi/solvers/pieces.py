@@ -65,14 +65,16 @@ static casadi_int spctom_pieces[SPCTOM_SLOTS];
 static const casadi_int spctom_scalar[3] = {1, 1, 1};
 static const casadi_int spctom_column[3] = {3 * SPCTOM_LIVE, 1, 1};
 
-CASADI_SYMBOL_EXPORT casadi_int spctom_kd_n_in(void) { return 2; }
-CASADI_SYMBOL_EXPORT casadi_int spctom_kd_n_out(void) { return 1; }
-CASADI_SYMBOL_EXPORT const casadi_int* spctom_kd_sparsity_in(casadi_int i) {
-  return spctom_scalar;
-}
-CASADI_SYMBOL_EXPORT const casadi_int* spctom_kd_sparsity_out(casadi_int i) {
-  return spctom_column;
-}
+/* CasADi's external interface of a function of scalar inputs and one output */
+#define SPCTOM_INTERFACE(name, inputs, output) \\
+  CASADI_SYMBOL_EXPORT casadi_int name##_n_in(void) { return inputs; } \\
+  CASADI_SYMBOL_EXPORT casadi_int name##_n_out(void) { return 1; } \\
+  CASADI_SYMBOL_EXPORT const casadi_int* name##_sparsity_in(casadi_int i) { \\
+    return spctom_scalar; \\
+  } \\
+  CASADI_SYMBOL_EXPORT const casadi_int* name##_sparsity_out(casadi_int i) { return output; }
+
+SPCTOM_INTERFACE(spctom_kd, 2, spctom_column)
 CASADI_SYMBOL_EXPORT int spctom_kd(const casadi_real** arg, casadi_real** res,
                                    casadi_int* iw, casadi_real* w, int mem) {
   casadi_real s = arg[0] ? arg[0][0] : 0, t, u, weight, curving;
@@ -104,14 +106,7 @@ CASADI_SYMBOL_EXPORT int spctom_kd(const casadi_real** arg, casadi_real** res,
 }
 
 /* (slot, address of the table, its pieces) -> 0, or 1 for a slot out of range */
-CASADI_SYMBOL_EXPORT casadi_int spctom_register_n_in(void) { return 3; }
-CASADI_SYMBOL_EXPORT casadi_int spctom_register_n_out(void) { return 1; }
-CASADI_SYMBOL_EXPORT const casadi_int* spctom_register_sparsity_in(casadi_int i) {
-  return spctom_scalar;
-}
-CASADI_SYMBOL_EXPORT const casadi_int* spctom_register_sparsity_out(casadi_int i) {
-  return spctom_scalar;
-}
+SPCTOM_INTERFACE(spctom_register, 3, spctom_scalar)
 CASADI_SYMBOL_EXPORT int spctom_register(const casadi_real** arg, casadi_real** res,
                                          casadi_int* iw, casadi_real* w, int mem) {
   casadi_int slot = (casadi_int) arg[0][0];
