@@ -102,6 +102,12 @@ def retime(
     dyn = PathDynamics(kinematic_robot(n, joint_names), joint_path)
     limits = kinematic_limits(n, velocity, acceleration, jerk)
     method = method or ("ipopt" if jerk is not None else "pctom")
+    if method == "pctom" and jerk is not None:  # a limit given is a limit kept
+        raise ValueError(
+            "retime: the PCTOM keeps no jerk limit (its acceleration is bang-bang): drop the "
+            "jerk limit (--jerk), or plan with method 'ipopt' (--method ipopt, the default "
+            "with --jerk)"
+        )
     traj = solvers.solve(method, dyn, limits, **options)
     traj.info = RetimeInfo(traj.info, traj.motion_time)
     return traj if duration is None else slowed_to(traj, duration)

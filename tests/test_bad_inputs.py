@@ -637,6 +637,40 @@ URDF_CASES = [
         "singular|massless|positive definite",
     ),
     urdf_case("binary-file", b"\x00\x01\x02\xff", r"arm\.urdf"),
+    # a rigid body's principal moments: >= 0, and each at most the sum of the other two
+    urdf_case(
+        "negative-principal-inertia",
+        edit(URDF, 'ixx="0.01" ixy="0"', 'ixx="-1" ixy="0"'),
+        "not physical: a principal moment is negative",
+        names=r"arm\.urdf: link 'link1'",
+    ),
+    urdf_case(
+        "inertia-breaks-the-triangle-inequality",
+        edit(URDF, 'iyy="0.21" iyz="0" izz="0.2"', 'iyy="0.01" iyz="0" izz="0.2"'),
+        "triangle inequality",
+        names=r"arm\.urdf: link 'link1'",
+    ),
+    # one joint without a velocity limit must not drop the others' (the plan is refused)
+    Case(
+        "urdf-one-joint-velocity-zero",
+        ["solve", "--robot", "{tmp}/arm.urdf", "--method", "pctom", "--path", "{tmp}/p.toml"],
+        "no positive velocity limit",
+        r"arm\.urdf: joint 'j2'",
+        {
+            "arm.urdf": edit(
+                URDF, '<limit effort="25" velocity="3"/>', '<limit effort="25" velocity="0"/>'
+            ),
+            "p.toml": 'name = "p"\n[joints]\nwaypoints = [[0.1, 0.2], [0.5, -0.3]]\n',
+        },
+    ),
+    # a limit given is a limit kept: the PCTOM has no jerk rows
+    Case(
+        "retime-jerk-with-pctom",
+        ["retime", "{tmp}/w.csv", "--acceleration", "5", "--jerk", "50", "--method", "pctom"],
+        "keeps no jerk limit",
+        r"--jerk",
+        {"w.csv": "0,0\n1,0.5\n"},
+    ),
     Case(
         "missing-urdf",
         ["coefficients", "--robot", "{tmp}/no.urdf"],

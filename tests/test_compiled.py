@@ -371,3 +371,38 @@ def test_auto_starts_the_pieces_compile_at_a_shapes_first_use(cache, problem, mo
     assert (a._pieces.code, b._pieces.code) == ("compiled", "compiled")
     # the graph holds no path data: one per library and N, shared by both paths' NLPs
     assert a._graph is b._graph and a._table != b._table
+
+
+@needs_cc
+def test_a_damaged_library_is_compiled_again_not_loaded(cache, problem):
+    # A truncated library in the cache once crashed every later run of its model with a bus
+    # error; its checksum is checked before it is loaded: a run warns, plans on the virtual
+    # machine, and the library is compiled again. In a new process, so that a regression
+    # crashes that process, not the test suite.
+    _, _, dyn, limits, guess = problem
+    Transcription(dyn, 20, limits=limits, compile=True)
+    (library,) = cache.glob("pieces_*.so")
+    # a new file in its place (this process has the old one mapped: truncating that inode
+    # would crash this process, as it crashed the runs that loaded it)
+    damaged = library.with_name("damaged")
+    damaged.write_bytes(library.read_bytes()[:4096])
+    os.replace(damaged, library)
+    code = (
+        "import spctom_casadi as sc\n"
+        "from spctom_casadi.solvers.transcription import Transcription\n"
+        "d = sc.PathDynamics(sc.load_robot('elbow'), sc.load_path('parabolic'), compile=False)\n"
+        "L = sc.load_limits('elbow', 'medium')\n"
+        "tr = Transcription(d, 20, limits=L)\n"
+        "print(tr._pieces.code, tr.solve(L, sc.solvers.solve('quintic', d, L)).motion_time)\n"
+    )
+    env = os.environ | {"XDG_CACHE_HOME": str(cache.parent)}
+    env.pop("SPCTOM_NO_COMPILE", None)
+    run = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.startswith("virtual machine") and "is damaged" in run.stderr
+    deadline = time.monotonic() + 300  # compiled again in the background
+    while not list(cache.glob("pieces_*.so")) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert Transcription(dyn, 20, limits=limits)._pieces.code == "compiled"

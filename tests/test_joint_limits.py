@@ -61,3 +61,34 @@ def test_limits_file_with_joint_limits(tmp_path):
     f.write_text("torque = [140, 140, 50]\nvelocity = [2, -2, 3]\n")
     with pytest.raises(sc.ModelFileError, match="velocity_max"):
         sc.load_limits(f)
+
+
+def test_a_joint_without_a_velocity_limit_drops_no_other_joints_limit(tmp_path):
+    # A URDF joint with velocity="0" once removed every joint's velocity limit (the UR5 then
+    # ran shoulder_pan at 7.46 rad/s against 3.15). Decision (joint_limits.planning_limits):
+    # such a URDF's own limits are refused, naming the joint; a limits file gives the joint
+    # its limit, and then every joint keeps its own (checked on the plan's resampling).
+    from pathlib import Path
+
+    from spctom_casadi.model.files import load_joint_limits
+    from spctom_casadi.model.joint_path import waypoint_path
+
+    text = (Path(__file__).parent / "data" / "ur5.urdf").read_text()
+    first = 'effort="150.0" velocity="3.15"'
+    assert first in text
+    urdf = tmp_path / "ur5.urdf"
+    urdf.write_text(text.replace(first, 'effort="150.0" velocity="0"', 1))
+    robot = sc.load_robot(urdf, tip_link="tool0")
+    with pytest.raises(ValueError, match="'shoulder_pan_joint' has no positive velocity"):
+        robot.limits.planning_limits()
+    (tmp_path / "limits.toml").write_text("[joints.shoulder_pan_joint]\nvelocity = 1.0\n")
+    limits = load_joint_limits(tmp_path / "limits.toml", robot)
+    expect = np.r_[1.0, 3.15, 3.15, 3.2, 3.2, 3.2]  # the file's, then the URDF's
+    assert np.array_equal(limits.velocity_max, expect)
+    path = waypoint_path(
+        "sweep", [[-1.5, -1.0, 1.0, -1.0, 1.0, 0.0], [1.5, -2.0, 2.0, 1.0, -1.0, 2.0]]
+    )
+    plan = solve_pctom(sc.PathDynamics(robot, path), limits, intervals=300)
+    qd = np.abs(plan.resample(2000.0).qd).max(axis=0)
+    # within the certificate's 0.1 % on every joint; the pan joint rides its 1 rad/s
+    assert np.all(qd <= expect * (1 + 1e-3)) and qd[0] > 0.99

@@ -95,8 +95,18 @@ class JointLimits:
                 "torque limits in a limits file"
             )
         limits = Limits.symmetric(self.effort, jerk, name=name, source=self.source)
-        if np.all(self.velocity > 0):
-            limits = limits.with_joint_limits(velocity=self.velocity)
+        given = self.velocity > 0
+        if np.all(given):
+            return limits.with_joint_limits(velocity=self.velocity)
+        if np.any(given):
+            # Decision: one joint without a velocity limit (absent, or a URDF's velocity="0")
+            # does not drop the others'; the plan is refused instead, naming the joint
+            j = int(np.flatnonzero(~given)[0])
+            raise ValueError(
+                f"{self.source}: joint {self.names[j]!r} has no positive velocity limit "
+                f"({self.velocity[j]:g}) while other joints have one: give every joint's "
+                "velocity limit in a limits file keyed by joint name (docs/own_robot.md)"
+            )
         return limits
 
 

@@ -200,7 +200,28 @@ def _inertial(link, where: str) -> Body | None:
     if mass < 0:
         raise URDFError(f"{where}: negative mass {mass}")
     inertia = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    _check_principal_moments(inertia, where)
     return Body(mass, np.zeros(3), inertia).moved(_origin(el.find("origin"), where))
+
+
+def _check_principal_moments(inertia: np.ndarray, where: str) -> None:
+    """A rigid body's inertia tensor is physical: its principal moments are >= 0 and each is
+    at most the sum of the other two (the triangle inequality: they are sums of m (y^2 +
+    z^2) and the like over the body). Round-off of a URDF's printed digits is allowed (1e-9
+    of the trace); a point mass (zero tensor) is physical."""
+    moments = np.linalg.eigvalsh(inertia)
+    slack = 1e-9 * max(float(np.sum(np.abs(moments))), 1e-300)
+    if moments[0] < -slack:
+        raise URDFError(
+            f"{where}: the inertia tensor is not physical: a principal moment is negative "
+            f"({moments[0]:.6g} kg m^2; principal moments {np.round(moments, 9).tolist()})"
+        )
+    if moments[2] > moments[0] + moments[1] + slack:
+        raise URDFError(
+            f"{where}: the inertia tensor is not physical: its principal moments "
+            f"{np.round(moments, 9).tolist()} break the triangle inequality (the largest "
+            "exceeds the sum of the other two)"
+        )
 
 
 def _joint(el, src: str) -> _Joint:

@@ -49,7 +49,7 @@ from pathlib import Path
 
 import casadi as ca
 
-FORMAT = "1"  # bump when the way the code is generated or compiled changes
+FORMAT = "2"  # bump when the way the code is generated or compiled changes (2: checksums)
 CFLAGS = ("-O1", "-fPIC", "-shared")  # -O1: gcc 2-3x faster than -O2/-O3, same speed here
 NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_grad", "nlp_jac_g", "nlp_hess_l")
 VM, COMPILED = "virtual machine", "compiled"
@@ -96,9 +96,41 @@ def library_key(description: str, function: ca.Function | str) -> str:
 
 
 def cached_library(key: str) -> Path | None:
-    """The compiled library of ``key`` if it is in the cache."""
+    """The compiled library of ``key`` if it is in the cache and whole: its SHA-256 is the
+    one written beside it when it was compiled (checked once per process). A damaged one (a
+    truncated file once crashed every later run with a bus error) is removed, with a
+    warning, so that it is compiled again; until then the virtual machine runs."""
     path = cache_dir() / f"{key}.so"
-    return path if path.is_file() else None
+    if not path.is_file():
+        return None
+    stat = path.stat()
+    stamp = (str(path), stat.st_size, stat.st_mtime_ns)
+    if stamp in _verified:
+        return path
+    try:
+        expected = _checksum_file(path).read_text().strip()
+        whole = hashlib.sha256(path.read_bytes()).hexdigest() == expected
+    except OSError:
+        whole = False
+    if whole:
+        _verified.add(stamp)
+        return path
+    warnings.warn(
+        f"spctom_casadi: the compiled library {path} is damaged or incomplete (its checksum "
+        "does not match): removed; it is compiled again, the virtual machine runs meanwhile",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+    for damaged in (path, _checksum_file(path)):
+        damaged.unlink(missing_ok=True)
+    return None
+
+
+_verified: set[tuple] = set()  # (library, size, mtime) whose checksum matched
+
+
+def _checksum_file(library: Path) -> Path:
+    return library.with_name(library.name + ".sha256")
 
 
 def seen_before(key: str) -> bool:
@@ -147,6 +179,12 @@ def build_library(
         return None
     try:
         subprocess.run(cmd, check=True, capture_output=True)
+        # the checksum first, then the library: a library in place always has its checksum
+        checksum = _checksum_file(final)
+        digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+        partial = checksum.with_name(f".{checksum.name}.{os.getpid()}")
+        partial.write_text(digest + "\n")
+        os.replace(partial, checksum)
         os.replace(tmp, final)
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -156,9 +194,13 @@ def build_library(
 
 def _start_background(cmd: list[str], tmp: Path, final: Path, work: Path) -> None:
     q = shlex.quote
+    checksum, partial = _checksum_file(final), f"{tmp}.sha256"
+    # as build_library: the checksum beside the library before the library is in place
     job = (
-        f"[ -f {q(str(final))} ] || {{ {shlex.join(cmd)} && mv -f {q(str(tmp))} "
-        f"{q(str(final))}; }}; rm -rf {q(str(work))} {q(str(tmp))}"
+        f"[ -f {q(str(final))} ] || {{ {shlex.join(cmd)} && "
+        f"sha256sum {q(str(tmp))} | cut -d' ' -f1 > {q(partial)} && "
+        f"mv -f {q(partial)} {q(str(checksum))} && mv -f {q(str(tmp))} {q(str(final))}; }}; "
+        f"rm -rf {q(str(work))} {q(str(tmp))} {q(partial)}"
     )
     lock = shutil.which("flock")
     argv = ["sh", "-c", job]
