@@ -247,8 +247,20 @@ def cmd_solve(args) -> int:
 
 
 def _check_outputs(args) -> list[FsPath]:
-    """Every output file the command names, checked writable before any work is done."""
-    return [check_writable(getattr(args, k)) for k in OUTPUTS if getattr(args, k, None)]
+    """Every output file the command names, checked writable before any work is done: two
+    outputs in one file, or a figure in a format we do not write, are refused."""
+    named = {k: getattr(args, k) for k in OUTPUTS if getattr(args, k, None)}
+    if "plot" in named:
+        from spctom_casadi.analysis.plots import figure_format
+
+        figure_format(named["plot"])
+    seen: dict[FsPath, str] = {}
+    for k, target in named.items():
+        where = FsPath(target).resolve()
+        if where in seen:
+            raise ValueError(f"--{seen[where]} and --{k} name the same file {target}")
+        seen[where] = k
+    return [check_writable(target) for target in named.values()]
 
 
 def _discard_outputs(args) -> None:
@@ -283,7 +295,8 @@ def _export(traj: Trajectory, args) -> None:
         if args.plot:
             from spctom_casadi.analysis import plots
 
-            plots.save(plots.summary(traj), out.temporary(args.plot))
+            fmt = plots.figure_format(args.plot)  # the target's, not the temporary file's
+            plots.save(plots.summary(traj), out.temporary(args.plot), fmt)
     for target in targets:
         print(f"wrote {target}")
 
@@ -316,7 +329,8 @@ def cmd_simulate(args) -> int:
         if args.plot:
             from spctom_casadi.analysis import plots
 
-            plots.save(plots.tracking(result), out.temporary(args.plot))
+            fmt = plots.figure_format(args.plot)
+            plots.save(plots.tracking(result), out.temporary(args.plot), fmt)
     return 0
 
 
@@ -331,6 +345,7 @@ def _joint_values(text: str | None):
 def cmd_retime(args) -> int:
     from spctom_casadi.retime import read_waypoints, retime
 
+    _check_outputs(args)
     waypoints, names = read_waypoints(args.waypoints)
     options = {"intervals": args.intervals} if args.method in (None, "ipopt") and args.jerk else {}
     try:

@@ -547,6 +547,31 @@ OUTPUT_CASES = [
         {"adir/keep": "x"},
     ),
     Case("json-unwritable", [*SOLVE, "--json", f"{PROC}/plan.json"], "cannot write in", PROC),
+    # two outputs in one file; a figure suffix we would not write in its format
+    Case(
+        "json-and-csv-one-file",
+        [*SOLVE, "--json", "{tmp}/plan.out", "--csv", "{tmp}/plan.out"],
+        "--json and --csv name the same file",
+        r"plan\.out",
+    ),
+    Case(
+        "retime-json-and-plot-one-file",
+        [
+            "retime",
+            "{tmp}/w.csv",
+            "--acceleration",
+            "5",
+            "--json",
+            "{tmp}/a.png",
+            "--plot",
+            "{tmp}/a.png",
+        ],
+        "--json and --plot name the same file",
+        r"a\.png",
+        {"w.csv": "0,0\n1,0.5\n"},
+    ),
+    Case("plot-jpg", [*SOLVE, "--plot", "{tmp}/plan.jpg"], "a figure file ends in", r"--plot"),
+    Case("plot-no-suffix", [*SOLVE, "--plot", "{tmp}/plan"], "not '\\(none\\)'", r"--plot"),
     Case("csv-unwritable", [*SOLVE, "--csv", f"{PROC}/plan.csv"], "cannot write in", PROC),
     Case(
         "study-out-a-file",

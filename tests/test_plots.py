@@ -261,3 +261,15 @@ def test_no_pyplot_figures_are_left_open(quintic):
     before = len(plt.get_fignums())
     plots.summary(quintic)
     assert len(plt.get_fignums()) == before
+
+
+@pytest.mark.parametrize(
+    "suffix, magic", [(".pdf", b"%PDF"), (".svg", b"<svg"), (".png", b"\x89PNG")]
+)
+def test_the_plot_is_written_in_the_format_its_suffix_names(tmp_path, suffix, magic):
+    # the figure goes through a temporary file first: its format is the target's suffix's
+    from spctom_casadi.cli import main
+
+    target = tmp_path / f"plan{suffix}"
+    assert main(["solve", "--method", "pctom", "--plot", str(target)]) == 0
+    assert magic in target.read_bytes()[:400]

@@ -52,13 +52,28 @@ KNOT = {"marker": "s", "ls": "none", "mec": "black", "ms": 6}  # FTM knots
 # ---------------------------------------------------------------------------- helpers
 
 
-def save(fig: Figure, path) -> FsPath:
-    """Write ``fig`` as a PNG at :data:`DPI`, creating the folder; returns the path. Atomic:
-    a failed or interrupted save leaves no partial PNG."""
+FORMATS = {".png": "png", ".pdf": "pdf", ".svg": "svg"}  # what a figure file may be
+
+
+def figure_format(path) -> str:
+    """The format a figure file's suffix names (:data:`FORMATS`), or ValueError."""
+    suffix = FsPath(path).suffix.lower()
+    if suffix not in FORMATS:
+        raise ValueError(
+            f"--plot {path}: a figure file ends in {', '.join(FORMATS)}, not {suffix or '(none)'!r}"
+        )
+    return FORMATS[suffix]
+
+
+def save(fig: Figure, path, fmt: str | None = None) -> FsPath:
+    """Write ``fig`` at :data:`DPI` in ``fmt`` (default: the one ``path``'s suffix names),
+    creating the folder; returns the path. Atomic: a failed or interrupted save leaves no
+    partial file."""
     path = FsPath(path)
+    fmt = fmt or figure_format(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path, "wb") as fh:
-        fig.savefig(fh, dpi=DPI, format="png")
+        fig.savefig(fh, dpi=DPI, format=fmt)
     return path
 
 
