@@ -45,8 +45,12 @@ from spctom_casadi.solvers.transcription import CONTROLS
 from spctom_casadi.trajectory import Trajectory
 
 EXIT_BAD_INPUT, EXIT_NO_PLAN, EXIT_INTERRUPTED = 2, 3, 130
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, as a shell reports a process it ended
 OUTPUTS = ("json", "csv", "plot")  # the output-file options of every command
-_SIGINT = {"received": False}  # set by the handler: solvers that report Ctrl-C as a failure
+_SIGINT = {
+    "received": False,
+    "signal": None,
+}  # set by the handler: solvers that report Ctrl-C as a failure
 
 
 def _number(kind: type, lo: float, hi: float, unit: str = ""):
@@ -585,9 +589,10 @@ def _failed(args, err: BaseException) -> int:
     """The exit status of a run that raised; no output of it (or of an earlier run) stays."""
     # after Ctrl-C any error is the interrupt: CasADi's C code can turn it into SystemError
     if isinstance(err, KeyboardInterrupt) or (_SIGINT["received"] and isinstance(err, Exception)):
-        print("interrupted: nothing written", file=sys.stderr)
+        terminated = _SIGINT["signal"] == signal.SIGTERM
+        print(f"{'terminated' if terminated else 'interrupted'}: nothing written", file=sys.stderr)
         _discard_outputs(args)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     if isinstance(err, ModelFileError | PathError | ValueError | OSError):  # OSError: full disk
         print(f"error: {err}", file=sys.stderr)
         _discard_outputs(args)
@@ -610,22 +615,23 @@ def _output_options(argv: list[str] | None) -> argparse.Namespace:
 @contextlib.contextmanager
 def _watching_sigint():
     """Ctrl-C raises KeyboardInterrupt as usual and is remembered, so that a solver which
-    reports it as a failure status (Ipopt) still ends the run with exit 130."""
+    reports it as a failure status (Ipopt) still ends the run with exit 130; SIGTERM ends it
+    the same way (nothing written), with exit 143."""
 
-    def on_sigint(signum, frame):
-        _SIGINT["received"] = True
+    def on_signal(signum, frame):
+        _SIGINT["received"], _SIGINT["signal"] = True, signum
         raise KeyboardInterrupt
 
-    _SIGINT["received"] = False
-    try:
-        previous = signal.signal(signal.SIGINT, on_sigint)
-    except ValueError:  # not the main thread: the default handler stays
-        previous = None
+    _SIGINT["received"], _SIGINT["signal"] = False, None
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(ValueError):  # not the main thread: the defaults stay
+            previous[sig] = signal.signal(sig, on_signal)
     try:
         yield
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -43,8 +43,20 @@ SOLVERS = [
 ]
 
 
-@pytest.mark.parametrize("method, options, delay", SOLVERS, ids=[s[0] for s in SOLVERS])
-def test_ctrl_c_during_the_solver_exits_130_and_writes_nothing(method, options, delay, tmp_path):
+# SIGTERM ends a run as Ctrl-C does, with its own status (the PCTOM: Python's loop; Ipopt:
+# inside the C solver)
+SIGNALS = [(s, signal.SIGINT, 130, "interrupted") for s in SOLVERS] + [
+    (s, signal.SIGTERM, 143, "terminated") for s in SOLVERS if s[0] in ("pctom", "ipopt")
+]
+
+
+@pytest.mark.parametrize(
+    "solver, sig, status, said", SIGNALS, ids=[f"{s[0][0]}-{s[1].name}" for s in SIGNALS]
+)
+def test_a_signal_during_the_solver_ends_the_run_and_writes_nothing(
+    solver, sig, status, said, tmp_path
+):
+    method, options, delay = solver
     stale = [tmp_path / name for name in ("plan.json", "plan.csv", "plan.png")]
     for f in stale:
         f.write_text("an earlier run's output")
@@ -60,14 +72,14 @@ def test_ctrl_c_during_the_solver_exits_130_and_writes_nothing(method, options, 
         assert child.poll() is None, "".join(seen)
         time.sleep(delay)
         sent = time.perf_counter()
-        child.send_signal(signal.SIGINT)
+        child.send_signal(sig)
         # generous: a swallowed Ctrl-C (the FTM's before issue 12) ran on and exited 0
         out, err = child.communicate(timeout=120)
     finally:
         child.kill()  # a child that swallowed the signal must not outlive the test
-    print(f"{method}: exit {child.returncode} {time.perf_counter() - sent:.2f} s after SIGINT")
+    print(f"{method}: exit {child.returncode} {time.perf_counter() - sent:.2f} s after {sig.name}")
     err = "".join(seen) + err
-    assert child.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err, err
+    assert child.returncode == status, err
+    assert said in err and "Traceback" not in err, err
     assert not any(f.exists() for f in stale), "a stale output survived the interrupted run"
     assert sorted(p.name for p in tmp_path.iterdir()) == [], list(tmp_path.iterdir())
