@@ -361,6 +361,7 @@ def cmd_retime(args) -> int:
             duration=args.duration,
             method=args.method,
             joint_names=names,
+            name=str(args.waypoints),
             **options,
         )
     except PlanningError as err:

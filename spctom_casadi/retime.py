@@ -80,6 +80,7 @@ def retime(
     method: str | None = None,
     joint_names: Sequence[str] = (),
     position_limits=None,
+    name: str = "retime",
     **options,
 ) -> Trajectory:
     """A certified time law along a joint path: waypoints (m, n) or a JointPath.
@@ -91,13 +92,14 @@ def retime(
     time-optimal law) or ``"pctom"`` (the default without: time-optimal, bang-bang).
     ``duration``: a motion of exactly that time, the time-optimal one slowed uniformly (the
     module docstring); ValueError if it is shorter than the time-optimal motion.
-    ``options`` go to the solver (e.g. ``intervals=400``).
+    ``name``: the path's, in its messages (the CLI's: the waypoints file). ``options`` go to
+    the solver (e.g. ``intervals=400``).
     """
     if isinstance(path, JointPath):
         joint_path, n = path, int(path.q(ca.SX.sym("s")).numel())
     else:
         q = np.asarray(path, float)
-        joint_path = waypoint_path("retime", q, position_limits=position_limits)
+        joint_path = waypoint_path(name, q, position_limits=position_limits)
         n = q.shape[1] if q.ndim == 2 else 0
     dyn = PathDynamics(kinematic_robot(n, joint_names), joint_path)
     limits = kinematic_limits(n, velocity, acceleration, jerk)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import csv
 import json
+import zipfile
 from dataclasses import asdict, dataclass, field, is_dataclass
 from typing import Any
 
@@ -428,8 +429,18 @@ class Trajectory:
 
     @classmethod
     def load(cls, path, dynamics: PathDynamics, limits: Limits) -> Trajectory:
-        """A trajectory saved by :meth:`save`, re-attached to its dynamics and limits."""
-        z = np.load(path)
+        """A trajectory saved by :meth:`save`, re-attached to its dynamics and limits.
+        ValueError, naming the file, for a file that is not one :meth:`save` wrote whole."""
+        try:
+            z = np.load(path)
+            missing = [k for k in SAVED_FIELDS if k not in z]
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:  # not an .npz, cut
+            raise ValueError(f"{path}: not a saved trajectory ({err})") from err
+        if missing:
+            raise ValueError(
+                f"{path}: not a whole saved trajectory: {', '.join(missing)} missing (a file "
+                "written by Trajectory.save has them all)"
+            )
         return cls(
             dynamics,
             limits,
@@ -450,6 +461,9 @@ class Trajectory:
         """The :meth:`report`, written atomically."""
         with atomic_write(path) as fh:
             json.dump(self.report(), fh, indent=2)
+
+
+SAVED_FIELDS = ("t", "s", "sd", "sdd", "sddd", "method", "status", "info")  # Trajectory.save's
 
 
 def limited_values(d: Samples, limits: Limits):

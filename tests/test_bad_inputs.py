@@ -571,6 +571,14 @@ OUTPUT_CASES = [
         {"w.csv": "0,0\n1,0.5\n"},
     ),
     Case("plot-jpg", [*SOLVE, "--plot", "{tmp}/plan.jpg"], "a figure file ends in", r"--plot"),
+    # sizes have bounds, printed in the message
+    Case(
+        "retime-too-many-waypoints",
+        ["retime", "{tmp}/w.csv", "--acceleration", "5"],
+        "at most 1000 waypoints, got 1001",
+        r"w\.csv",
+        {"w.csv": "".join(f"{0.001 * i},0\n" for i in range(1001))},
+    ),
     Case("plot-no-suffix", [*SOLVE, "--plot", "{tmp}/plan"], "not '\\(none\\)'", r"--plot"),
     Case("csv-unwritable", [*SOLVE, "--csv", f"{PROC}/plan.csv"], "cannot write in", PROC),
     Case(

@@ -113,3 +113,20 @@ def test_typed_diagnostics_reach_the_report_and_survive_save_and_load(line, medi
     assert isinstance(back.info, PctomInfo) and back.sdd_jumps == "nodes"
     assert [tuple(p) for p in back.info.switching_points] == traj.info.switching_points
     assert back.certified().motion_time == traj.motion_time
+
+
+def test_loading_an_incomplete_or_foreign_file_names_it(line, medium, tmp_path):
+    # a saved plan with a field dropped, a truncated one, and a text file: ValueError naming
+    # the file (not KeyError or numpy's own message)
+    traj = solve_pctom(line, medium, intervals=50)
+    traj.save(tmp_path / "plan.npz")
+    whole = dict(np.load(tmp_path / "plan.npz"))
+    np.savez(tmp_path / "part.npz", **{k: v for k, v in whole.items() if k != "sd"})
+    (tmp_path / "cut.npz").write_bytes((tmp_path / "plan.npz").read_bytes()[:300])
+    (tmp_path / "text.npz").write_text("t,s\n0,0\n")
+    limits = medium.without_rates()
+    with pytest.raises(ValueError, match=r"part\.npz: not a whole saved trajectory: sd missing"):
+        Trajectory.load(tmp_path / "part.npz", line, limits)
+    for name in ("cut.npz", "text.npz"):
+        with pytest.raises(ValueError, match=rf"{name}: not a saved trajectory"):
+            Trajectory.load(tmp_path / name, line, limits)

@@ -312,6 +312,11 @@ def _septic_data(knots: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
     return data
 
 
+# The spline's end conditions are solved as one dense system of k m unknowns (m waypoints):
+# 100 000 waypoints asked for 447 GiB, 3000 took minutes; 1000 is 72 MB and under a second.
+MAX_WAYPOINTS = 1000
+
+
 def _check_waypoints(name: str, waypoints) -> np.ndarray:
     q = np.asarray(waypoints, dtype=float)
     if q.ndim != 2 or q.shape[1] < 1:
@@ -321,6 +326,11 @@ def _check_waypoints(name: str, waypoints) -> np.ndarray:
         )
     if q.shape[0] < 2:
         raise ValueError(f"joint path {name!r}: need at least 2 waypoints, got {q.shape[0]}")
+    if q.shape[0] > MAX_WAYPOINTS:
+        raise ValueError(
+            f"joint path {name!r}: at most {MAX_WAYPOINTS} waypoints, got {q.shape[0]}: plan "
+            "it as segments of fewer"
+        )
     bad = np.argwhere(~np.isfinite(q))
     if bad.size:
         raise ValueError(f"joint path {name!r}: waypoint {bad[0][0]} is not finite: {q[bad[0][0]]}")
