@@ -67,7 +67,7 @@ def test_a_failing_write_publishes_none_of_the_run(stale, monkeypatch, capsys):
     """The figure fails after the JSON and CSV are written: neither appears, the stale ones go."""
     from spctom_casadi.analysis import plots
 
-    def broken(fig, path):
+    def broken(fig, path, fmt=None):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(plots, "save", broken)
