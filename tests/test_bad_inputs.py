@@ -677,12 +677,6 @@ URDF_CASES = [
         "not physical: a principal moment is negative",
         names=r"arm\.urdf: link 'link1'",
     ),
-    urdf_case(
-        "inertia-breaks-the-triangle-inequality",
-        edit(URDF, 'iyy="0.21" iyz="0" izz="0.2"', 'iyy="0.01" iyz="0" izz="0.2"'),
-        "triangle inequality",
-        names=r"arm\.urdf: link 'link1'",
-    ),
     # one joint without a velocity limit must not drop the others' (the plan is refused)
     Case(
         "urdf-one-joint-velocity-zero",

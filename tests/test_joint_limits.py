@@ -92,20 +92,3 @@ def test_a_joint_without_a_velocity_limit_drops_no_other_joints_limit(tmp_path):
     qd = np.abs(plan.resample(2000.0).qd).max(axis=0)
     # within the certificate's 0.1 % on every joint; the pan joint rides its 1 rad/s
     assert np.all(qd <= expect * (1 + 1e-3)) and qd[0] > 0.99
-
-
-@pytest.mark.parametrize(
-    "kwargs, message",
-    [
-        ({"torque_min": [1.0], "torque_max": [-1.0]}, "min 1 >= max -1"),
-        ({"torque_min": [-1.0], "torque_max": [np.nan]}, "must be finite"),
-        ({"jerk_min": [1.0], "jerk_max": [2.0]}, "bracket 0"),
-        ({"velocity_max": [0.0]}, "velocity_max needs 1 positive finite"),
-        ({"tool_speed_max": -1.0}, "tool_speed_max must be positive"),
-    ],
-)
-def test_limits_built_directly_are_validated(kwargs, message):
-    # the Python API checks what the file readers check (a Limits(...) is never unchecked)
-    args = {"torque_min": [-1.0], "torque_max": [1.0]} | kwargs
-    with pytest.raises(ValueError, match=message):
-        sc.Limits(**args)

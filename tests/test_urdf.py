@@ -549,3 +549,15 @@ def test_ur5_ipopt_with_jerk_certified(ur5_dynamics, ur5, ur5_pctom):
     # extra (jerk) limits cannot beat the torque-only optimum; PCTOM's O(ds) conservatism at
     # 1000 intervals (~0.1 %) is far below the gap jerk limits open (tens of %)
     assert traj.motion_time > ur5_pctom.motion_time
+
+
+def test_an_inertia_breaking_the_triangle_inequality_is_named_in_a_warning(tmp_path):
+    # principal moments 0.01, 0.01, 0.2: the largest exceeds the sum of the others (no rigid
+    # body has them); planned as given, but the link is named (a negative one is refused:
+    # tests/test_bad_inputs.py)
+    text = (DATA / "planar2.urdf").read_text()
+    old = 'iyy="0.21" iyz="0" izz="0.2"'
+    assert old in text
+    (tmp_path / "arm.urdf").write_text(text.replace(old, 'iyy="0.01" iyz="0" izz="0.2"'))
+    with pytest.warns(URDFWarning, match=r"link 'link1'.*triangle inequality"):
+        load_urdf(tmp_path / "arm.urdf")

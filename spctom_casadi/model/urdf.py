@@ -205,10 +205,10 @@ def _inertial(link, where: str) -> Body | None:
 
 
 def _check_principal_moments(inertia: np.ndarray, where: str) -> None:
-    """A rigid body's inertia tensor is physical: its principal moments are >= 0 and each is
-    at most the sum of the other two (the triangle inequality: they are sums of m (y^2 +
-    z^2) and the like over the body). Round-off of a URDF's printed digits is allowed (1e-9
-    of the trace); a point mass (zero tensor) is physical."""
+    """A rigid body's inertia tensor is physical: its principal moments are >= 0 (else the
+    URDF is refused) and each is at most the sum of the other two (the triangle inequality:
+    they are sums of m (y^2 + z^2) and the like over the body; else a warning). Round-off of
+    a URDF's printed digits is allowed (1e-9 of the trace); a point mass is physical."""
     moments = np.linalg.eigvalsh(inertia)
     slack = 1e-9 * max(float(np.sum(np.abs(moments))), 1e-300)
     if moments[0] < -slack:
@@ -217,10 +217,12 @@ def _check_principal_moments(inertia: np.ndarray, where: str) -> None:
             f"({moments[0]:.6g} kg m^2; principal moments {np.round(moments, 9).tolist()})"
         )
     if moments[2] > moments[0] + moments[1] + slack:
-        raise URDFError(
+        # a warning, not a refusal: CAD exports and hand-made URDFs often break it by a few
+        # percent, and the dynamics stay well defined (M stays positive definite)
+        _warn(
             f"{where}: the inertia tensor is not physical: its principal moments "
             f"{np.round(moments, 9).tolist()} break the triangle inequality (the largest "
-            "exceeds the sum of the other two)"
+            "exceeds the sum of the other two); planned as given"
         )
 
 

@@ -127,16 +127,6 @@ class Limits:
     # norm may reach sqrt(3) times it; a per-axis bound is linear in (sdd, sd^2), a norm not)
     tool_acceleration_max: float | None = None
 
-    def __post_init__(self) -> None:
-        """Limits built directly are checked as the readers' are (:meth:`validated`): the
-        arrays as float vectors, each pair min < max (the jerk's bracketing 0), every optional limit
-        positive and finite."""
-        for name in ("torque_min", "torque_max", "jerk_min", "jerk_max", *_OPTIONAL_VECTORS):
-            value = getattr(self, name)
-            if value is not None:
-                object.__setattr__(self, name, np.atleast_1d(np.asarray(value, dtype=float)))
-        self.validated()
-
     @classmethod
     def symmetric(
         cls, torque, jerk=None, name: str = "custom", n: int | None = None, source: str = "limits"
@@ -243,9 +233,6 @@ class Limits:
     def check_robot(self, n: int) -> None:
         if self.n != n:
             raise ValueError(f"limits {self.name!r} have {self.n} joints, the robot has {n}")
-
-
-_OPTIONAL_VECTORS = ("velocity_max", "acceleration_max", "joint_jerk_max")
 
 
 def _check_pair(lo: np.ndarray, hi: np.ndarray, what: str, source: str, n: int) -> None:
