@@ -40,7 +40,7 @@ from spctom_casadi.model.files import (
 )
 from spctom_casadi.model.joint_path import waypoint_path
 from spctom_casadi.problem.dynamics import FIELDS, PathDynamics
-from spctom_casadi.solvers import METHODS
+from spctom_casadi.solvers import INTERVAL_BOUNDS, METHODS
 from spctom_casadi.solvers.transcription import CONTROLS
 from spctom_casadi.trajectory import Trajectory
 
@@ -72,8 +72,8 @@ def _number(kind: type, lo: float, hi: float, unit: str = ""):
 
 # Sane sizes: below, the grid cannot resolve a motion; above, memory or minutes run out
 # (N = 2000 Ipopt intervals already take minutes; a 1e5 Hz CSV of a 2 s plan is 2e5 rows).
-GRID = _number(int, 10, 20_000)
-INTERVALS = _number(int, 4, 5_000)
+GRID = _number(int, *INTERVAL_BOUNDS["pctom"])
+INTERVALS = _number(int, *INTERVAL_BOUNDS["ipopt"])
 POINTS = _number(int, 2, 100_000)
 RATE = _number(float, 1.0, 1e5, " Hz")
 REFINE = _number(float, 1e-9, 0.5, " (relative change of T)")

@@ -506,3 +506,14 @@ def test_jobs_on_one_model_share_it_until_its_file_changes(tmp_path):
     assert work.model(b) is first
     path_file.write_text(path_file.read_text() + "\n# edited\n")
     assert work.model(a) is not first
+
+
+@pytest.mark.parametrize("value", [1e9, 10**9, 2, "200", True])
+def test_a_jobs_grid_size_has_a_bound(value):
+    # a batch job's options come from a file and reach the solver as they are: a grid of
+    # 1e9 intervals once asked for terabytes; refused naming the option and the bound
+    from spctom_casadi.problem.dynamics import PathDynamics
+
+    dyn = PathDynamics(load_robot("elbow"), load_path("parabolic"))
+    with pytest.raises(ValueError, match=r"intervals = .*integer from 4 to 5000"):
+        solvers.solve("ipopt", dyn, load_limits("elbow", "medium"), intervals=value)

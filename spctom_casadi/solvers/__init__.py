@@ -3,6 +3,8 @@ robustness suite share."""
 
 from __future__ import annotations
 
+import numbers
+
 METHODS = ("ipopt", "pctom", "ftm", "quintic")
 
 
@@ -31,6 +33,7 @@ def solve(method: str, dynamics, limits, **options):
     Tool-speed and tool-acceleration limits need a tool point
     (:attr:`PathDynamics.has_tool_point`).
     """
+    _check_intervals(method, options)
     if limits.has_tool_limits and not dynamics.has_tool_point:
         raise ValueError(
             f"tool limits on path {dynamics.path.name!r}: the path has no tool point "
@@ -61,3 +64,21 @@ def solve(method: str, dynamics, limits, **options):
             return solve_quintic(dynamics, limits, **options)
         return stretch_to_limits(dynamics, limits, **options)
     raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+
+
+# The grid sizes a solver takes: its work and memory grow with them (an NLP of 1e9 intervals
+# asks for terabytes). The CLI's --grid (pctom) and --intervals take the same bounds.
+INTERVAL_BOUNDS = {"pctom": (10, 20_000), "ipopt": (4, 5_000), "ftm": (4, 5_000)}
+
+
+def _check_intervals(method: str, options: dict) -> None:
+    """``intervals``, where given, an integer within the method's :data:`INTERVAL_BOUNDS`
+    (ValueError naming the option and the bound: a batch job's options come from a file)."""
+    if "intervals" not in options or method not in INTERVAL_BOUNDS:
+        return
+    value, (lo, hi) = options["intervals"], INTERVAL_BOUNDS[method]
+    whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if not (whole and lo <= value <= hi):
+        raise ValueError(
+            f"intervals = {value!r}: the {method} grid is an integer from {lo} to {hi}"
+        )
