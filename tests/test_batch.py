@@ -517,3 +517,9 @@ def test_a_jobs_grid_size_has_a_bound(value):
     dyn = PathDynamics(load_robot("elbow"), load_path("parabolic"))
     with pytest.raises(ValueError, match=r"intervals = .*integer from 4 to 5000"):
         solvers.solve("ipopt", dyn, load_limits("elbow", "medium"), intervals=value)
+
+
+def test_run_refuses_a_list_that_is_not_of_jobs(tmp_path):
+    # a list of names (or file names) once failed with AttributeError deep inside
+    with pytest.raises(TypeError, match=r"a list of Job objects.*'parabolic' \(str\)"):
+        batch.run(["parabolic", "circular"], tmp_path / "out", progress=False)

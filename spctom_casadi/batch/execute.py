@@ -57,6 +57,12 @@ def run(
     KeyboardInterrupt re-raised.
     """
     jobs = read_jobs(jobs) if isinstance(jobs, str | Path) else list(jobs)
+    stray = next((j for j in jobs if not isinstance(j, Job)), None)
+    if stray is not None:
+        raise TypeError(
+            f"batch.run takes a job file or a list of Job objects (batch.Job(name, problem)), "
+            f"got {stray!r} ({type(stray).__name__}) in the list"
+        )
     names = [j.name for j in jobs]
     if len(set(names)) < len(names):  # a name is a job's identity: its files, its resume
         repeated = next(n for n in names if names.count(n) > 1)
