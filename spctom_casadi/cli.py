@@ -581,7 +581,10 @@ def main(argv: list[str] | None = None) -> int:
         raise
     with _watching_sigint():
         try:
-            return COMMANDS[args.command](args)
+            status = COMMANDS[args.command](args)
+            if _SIGINT["received"]:  # the signal landed in C code that swallowed it
+                raise KeyboardInterrupt
+            return status
         except BaseException as err:
             return _failed(args, err)
 

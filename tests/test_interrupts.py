@@ -83,3 +83,23 @@ def test_a_signal_during_the_solver_ends_the_run_and_writes_nothing(
     assert said in err and "Traceback" not in err, err
     assert not any(f.exists() for f in stale), "a stale output survived the interrupted run"
     assert sorted(p.name for p in tmp_path.iterdir()) == [], list(tmp_path.iterdir())
+
+
+def test_a_signal_swallowed_by_c_code_still_ends_the_run_with_nothing_written(
+    tmp_path, monkeypatch
+):
+    # Ctrl-C during CasADi's symbolic build of a large model (a 50-joint retime) was taken
+    # by C code: the run went on and exited 0 with its outputs. The handler's flag is
+    # checked when the command returns: exit 130, its outputs removed.
+    from spctom_casadi import cli
+
+    target = tmp_path / "plan.json"
+
+    def swallowed(args):
+        target.write_text("written after the signal")
+        cli._SIGINT["received"], cli._SIGINT["signal"] = True, signal.SIGINT
+        return 0
+
+    monkeypatch.setitem(cli.COMMANDS, "solve", swallowed)
+    assert cli.main(["solve", "--json", str(target)]) == 130
+    assert not target.exists()
