@@ -46,7 +46,7 @@ from spctom_casadi.trajectory import Trajectory
 
 EXIT_BAD_INPUT, EXIT_NO_PLAN, EXIT_INTERRUPTED = 2, 3, 130
 EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, as a shell reports a process it ended
-OUTPUTS = ("json", "csv", "plot")  # the output-file options of every command
+OUTPUTS = ("json", "csv", "plot", "npz")  # the output-file options of every command
 _SIGINT = {
     "received": False,
     "signal": None,
@@ -301,6 +301,8 @@ def _export(traj: Trajectory, args) -> None:
 
             fmt = plots.figure_format(args.plot)  # the target's, not the temporary file's
             plots.save(plots.summary(traj), out.temporary(args.plot), fmt)
+        if getattr(args, "npz", None):
+            traj.save(out.temporary(args.npz))
     for target in targets:
         print(f"wrote {target}")
 
@@ -493,7 +495,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="write the JSON report")
     p.add_argument("--csv", help="write the trajectory (t, s, ..., torques, rates) to CSV")
     p.add_argument("--rate", type=RATE, help="CSV sample rate [Hz], e.g. 200 for a controller")
-    p.add_argument("--plot", help="write the summary figure (PNG)")
+    p.add_argument("--plot", help="write the summary figure (PNG, PDF or SVG by its suffix)")
+    p.add_argument("--npz", help="write the plan's nodes, for Trajectory.load (NPZ)")
     p = add(
         "simulate",
         "PID tracking simulation of a planned motion (SCORBOT + friction)",

@@ -71,3 +71,18 @@ def test_coefficients_csv(tmp_path):
     assert main(["coefficients", "--path", "parabolic", "--points", "21", "--csv", str(f)]) == 0
     lines = f.read_text().splitlines()
     assert len(lines) == 22 and lines[0].startswith("s,q1")
+
+
+def test_solve_writes_the_npz_that_trajectory_load_reads(tmp_path):
+    # `spctom solve --npz` saves the plan's nodes; Trajectory.load re-attaches them to the
+    # same dynamics and limits and certifies the same motion
+    import spctom_casadi as sc
+    from spctom_casadi.cli import main
+    from spctom_casadi.trajectory import Trajectory
+
+    target = tmp_path / "plan.npz"
+    assert main(["solve", "--method", "pctom", "--npz", str(target)]) == 0
+    dyn = sc.PathDynamics(sc.load_robot("elbow"), sc.load_path("parabolic"))
+    limits = sc.load_limits("elbow", "medium").without_rates()
+    back = Trajectory.load(target, dyn, limits).certified()
+    assert back.method == "pctom" and abs(back.motion_time - 1.7153) < 1e-3  # README figure
