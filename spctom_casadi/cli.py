@@ -597,7 +597,7 @@ def _failed(args, err: BaseException) -> int:
     # after Ctrl-C any error is the interrupt: CasADi's C code can turn it into SystemError
     if isinstance(err, KeyboardInterrupt) or (_SIGINT["received"] and isinstance(err, Exception)):
         terminated = _SIGINT["signal"] == signal.SIGTERM
-        print(f"{'terminated' if terminated else 'interrupted'}: nothing written", file=sys.stderr)
+        print(f"{'terminated' if terminated else 'interrupted'}: {_kept(args)}", file=sys.stderr)
         _discard_outputs(args)
         return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     if isinstance(err, ModelFileError | PathError | ValueError | OSError):  # OSError: full disk
@@ -606,6 +606,16 @@ def _failed(args, err: BaseException) -> int:
         return EXIT_BAD_INPUT
     _discard_outputs(args)  # an unexpected error: the traceback is for a bug report
     raise err
+
+
+def _kept(args) -> str:
+    """What an interrupted run leaves: nothing, but a batch's finished jobs (it resumes)."""
+    if getattr(args, "command", None) == "batch":
+        return (
+            f"the finished jobs' plans and records are kept in {args.out} (the same command "
+            "resumes the rest)"
+        )
+    return "nothing written"
 
 
 def _output_options(argv: list[str] | None) -> argparse.Namespace:

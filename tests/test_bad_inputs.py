@@ -690,6 +690,18 @@ URDF_CASES = [
             "p.toml": 'name = "p"\n[joints]\nwaypoints = [[0.1, 0.2], [0.5, -0.3]]\n',
         },
     ),
+    # a joint path file's errors along s name the file (not <python>), and say how to keep
+    # a waypoint spline inside the limits
+    Case(
+        "urdf-waypoints-leave-the-position-limits",
+        ["solve", "--robot", "{tmp}/arm.urdf", "--method", "pctom", "--path", "{tmp}/p.toml"],
+        "leaves its position limits.*within_limits = true",
+        r"p\.toml: path 'p'",
+        {
+            "arm.urdf": URDF,
+            "p.toml": 'name = "p"\n[joints]\nwaypoints = [[0.1, 0.2], [3.5, -0.3]]\n',
+        },
+    ),
     # a limit given is a limit kept: the PCTOM has no jerk rows
     Case(
         "retime-jerk-with-pctom",

@@ -103,3 +103,17 @@ def test_a_signal_swallowed_by_c_code_still_ends_the_run_with_nothing_written(
     monkeypatch.setitem(cli.COMMANDS, "solve", swallowed)
     assert cli.main(["solve", "--json", str(target)]) == 130
     assert not target.exists()
+
+
+def test_an_interrupted_batch_says_what_it_kept(tmp_path, monkeypatch, capsys):
+    # a batch interrupted after some jobs keeps their plans and records (it resumes): it must
+    # not say "nothing written"
+    from spctom_casadi import batch, cli
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(batch, "run", interrupted)
+    assert cli.main(["batch", "jobs.toml", "--out", str(tmp_path / "out")]) == 130
+    err = capsys.readouterr().err
+    assert "kept in" in err and "resumes" in err and "nothing written" not in err

@@ -519,7 +519,17 @@ def load_robot_path(name_or_path: str | FsPath, robot: Robot):
       (:func:`~.joint_path.numerical_ik_path`) from ``[ik] q_start = [...]``; with
       ``[orientation]`` (and ``[tool]``) a pose path, :func:`~.pose_path.pose_ik_path`;
     - ``[position]`` otherwise: :func:`load_path`.
+
+    A joint path made from the file names the file as its ``source`` (its errors along s,
+    e.g. a joint leaving its position limits, name the file).
     """
+    path = _robot_path(name_or_path, robot)
+    if getattr(path, "source", None) == "<python>":
+        path.source = str(model_file("paths", name_or_path))
+    return path
+
+
+def _robot_path(name_or_path: str | FsPath, robot: Robot):
     from spctom_casadi.model.joint_path import numerical_ik_path, waypoint_path
 
     f = _File("paths", name_or_path)

@@ -130,7 +130,8 @@ def check_positions(limits: JointLimits, s: np.ndarray, q: np.ndarray, where: st
     raise PathError(
         f"{where}: joint {limits.names[j]!r} leaves its position limits: q = {q[i, j]:.4f} at "
         f"s = {s[i]:.4f}, past the {side} limit {bound:.4f} by {over[i, j]:.4g} (the largest "
-        f"excess on the path; {limits.source}). Change the path (waypoint_path(..., "
-        "position_limits=robot.limits) keeps a waypoint spline inside), or plan without the "
-        "check (check_position_limits=False, CLI --no-position-limits)"
+        f"excess on the path; {limits.source}). Change the path (a path file's [joints] "
+        "within_limits = true, or waypoint_path(..., position_limits=robot.limits), keeps a "
+        "waypoint spline inside), or plan without the check (CLI --no-position-limits, "
+        "check_position_limits=False)"
     )
