@@ -523,3 +523,37 @@ def test_run_refuses_a_list_that_is_not_of_jobs(tmp_path):
     # a list of names (or file names) once failed with AttributeError deep inside
     with pytest.raises(TypeError, match=r"a list of Job objects.*'parabolic' \(str\)"):
         batch.run(["parabolic", "circular"], tmp_path / "out", progress=False)
+
+
+SILENT_SERVER = r"""
+import socket, sys, threading
+from spctom_casadi import cli
+from spctom_casadi.batch import engine
+
+engine.CONNECT_SECONDS = 2  # the test's patience, not the default's
+srv = socket.socket()
+srv.bind(("127.0.0.1", 0))  # loopback only
+srv.listen(5)
+held = []
+threading.Thread(target=lambda: [held.append(srv.accept()) for _ in range(9)], daemon=True).start()
+address = sys.argv[1].replace("PORT", str(srv.getsockname()[1]))
+sys.exit(cli.main(["batch", sys.argv[2], "--out", sys.argv[3], "--scheduler", address]))
+"""
+
+
+@pytest.mark.parametrize(
+    "address, said",
+    [
+        ("tcp://127.0.0.1:PORT", "no Dask scheduler answered within 2 s"),
+        ("nonsense:::", "cannot connect"),
+    ],
+)
+def test_a_scheduler_address_that_is_no_scheduler_is_refused_in_one_line(tmp_path, address, said):
+    # an address that answers but is no Dask scheduler hung the batch; a garbage one gave a
+    # traceback: exit 2 and one line, in a child process (a hang must not hang the suite)
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text('[[job]]\nname = "a"\npath = "parabolic"\nlimits = "medium"\n')
+    argv = [sys.executable, "-c", SILENT_SERVER, address, str(jobs), str(tmp_path / "out")]
+    run = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stderr
+    assert said in run.stderr and "Traceback" not in run.stderr, run.stderr

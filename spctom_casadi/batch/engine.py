@@ -243,4 +243,35 @@ def _dask_client(scheduler):
         ) from err
     if isinstance(scheduler, Client):
         return scheduler, False
-    return Client(scheduler), True
+    return _connect(Client, scheduler), True
+
+
+CONNECT_SECONDS = 20  # a scheduler answers in well under a second on a working cluster
+
+
+def _connect(Client, address, seconds: float | None = None):
+    """A Client of the scheduler at ``address``, or ValueError in one line: an address that
+    does not parse, that nobody answers, or that answers but is no Dask scheduler (which
+    Client itself waits on for ever: the attempt runs in a daemon thread, given up after
+    ``seconds``)."""
+    box, seconds = {}, seconds or CONNECT_SECONDS
+
+    def attempt() -> None:
+        try:
+            box["client"] = Client(address, timeout=seconds)
+        except BaseException as err:  # handed to the caller
+            box["error"] = err
+
+    thread = threading.Thread(target=attempt, name="spctom-connect", daemon=True)
+    thread.start()
+    thread.join(seconds + 5)
+    if thread.is_alive():
+        raise ValueError(
+            f"--scheduler {address}: no Dask scheduler answered within {seconds} s (is it the "
+            "scheduler's address, e.g. tcp://host:8786?)"
+        )
+    if "error" in box:
+        err = box["error"]
+        message = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"--scheduler {address}: cannot connect: {message}") from err
+    return box["client"]
