@@ -557,3 +557,36 @@ def test_a_scheduler_address_that_is_no_scheduler_is_refused_in_one_line(tmp_pat
     run = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stderr
     assert said in run.stderr and "Traceback" not in run.stderr, run.stderr
+
+
+@pytest.mark.parametrize(
+    "name, text, said",
+    [
+        ("extra.csv", "name,path\na,parabolic,medium\n", r"line 2: 3 cells for the header's 2"),
+        ("twice.csv", "name,path,path\na,parabolic,circular\n", r"line 1: column 'path' repeats"),
+        (
+            "flag.toml",
+            '[[job]]\nname = "a"\npath = "parabolic"\nplan_friction = "no"\n',
+            r"line 1: plan_friction must be true or false, got 'no'",
+        ),
+        (
+            "scale.toml",
+            '[[job]]\nname = "a"\npath = "parabolic"\njerk_scale = "2"\n',
+            r"line 1: jerk_scale must be a number, got '2'",
+        ),
+        (
+            "opts.toml",
+            '[[job]]\nname = "a"\npath = "parabolic"\noptions = "intervals=50"\n',
+            r"line 1: options must be a table",
+        ),
+    ],
+)
+def test_a_job_file_value_of_the_wrong_shape_or_type_is_refused(tmp_path, name, text, said):
+    # such values were accepted, and some changed the problem silently (a string flag is
+    # true; a cell past the header dropped): refused naming the file, the line and the key
+    from spctom_casadi.batch.jobs import read_jobs
+    from spctom_casadi.errors import ModelFileError
+
+    (tmp_path / name).write_text(text)
+    with pytest.raises(ModelFileError, match=rf"{re.escape(name)}, {said}"):
+        read_jobs(tmp_path / name)

@@ -67,6 +67,7 @@ class Job:
             raise ValueError(f"unknown key {unknown[0]!r}; keys: {', '.join(JOB_KEYS)}")
         if not fields.get("name"):
             raise ValueError("every job needs a name")
+        _check_types(fields)
         kw = {k: fields[k] for k in PROBLEM_KEYS if fields.get(k) not in (None, "")}
         if "waypoints" in kw:
             kw["waypoints"] = tuple(tuple(float(v) for v in row) for row in kw["waypoints"])
@@ -90,6 +91,33 @@ class Job:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
+# What each key holds: a file's value of another type (TOML's plan_friction = "no", a string
+# and so true) must not change the problem silently
+BOOLEAN_KEYS = ("plan_friction", "check_position_limits")
+NUMBER_KEYS = ("jerk_scale", "tool_speed", "tool_acceleration")
+TEXT_KEYS = ("name", "method", "path", "robot", "tip", "branch", "limits", "limits_file")
+
+
+def _check_types(fields: dict[str, Any]) -> None:
+    """ValueError naming the key and the type it needs, for a value of another type."""
+
+    def bad(key: str, needs: str) -> ValueError:
+        return ValueError(f"{key} must be {needs}, got {fields[key]!r}")
+
+    for key, value in fields.items():
+        if value is None:
+            continue
+        if key in BOOLEAN_KEYS and not isinstance(value, bool):
+            raise bad(key, "true or false")
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if key in NUMBER_KEYS and not number:
+            raise bad(key, "a number")
+        if key in TEXT_KEYS and not isinstance(value, str):
+            raise bad(key, "a string")
+        if key == "options" and not isinstance(value, dict):
+            raise bad(key, "a table (options = { intervals = 100 })")
+
+
 def read_jobs(path: str | FsPath) -> list[Job]:
     """The jobs of a TOML or CSV job file (ModelFileError naming the file and line)."""
     path = FsPath(path)
@@ -99,7 +127,10 @@ def read_jobs(path: str | FsPath) -> list[Job]:
     if path.suffix == ".toml":
         entries = _toml_entries(path, text)
     elif path.suffix == ".csv":
-        entries = _csv_entries(text)
+        try:
+            entries = _csv_entries(text)
+        except ValueError as err:
+            raise ModelFileError(f"{path}, {err}") from err
     else:
         raise ModelFileError(f"{path}: a job file is .toml or .csv")
     jobs, lines = [], {}
@@ -142,10 +173,19 @@ def _toml_entries(path: FsPath, text: str) -> list[tuple[int | str, dict]]:
 
 def _csv_entries(text: str) -> list[tuple[int, dict]]:
     rows = csv.DictReader(text.splitlines())
+    header = [h.strip() for h in rows.fieldnames or []]
+    repeated = next((h for h in header if header.count(h) > 1), None)
+    if repeated is not None:  # a dict keeps one of them: the other column would be lost
+        raise ValueError(f"line 1: column {repeated!r} repeats in the header")
     out = []
     for row in rows:
-        fields = {k.strip(): (v or "").strip() for k, v in row.items() if k is not None}
         line = rows.line_num
+        if None in row:  # cells past the header's columns (a stray comma, a shifted row)
+            raise ValueError(
+                f"line {line}: {len(header) + len(row[None])} cells for the header's "
+                f"{len(header)} columns"
+            )
+        fields = {k.strip(): (v or "").strip() for k, v in row.items()}
         try:
             fields["waypoints"] = _waypoints_cell(fields.get("waypoints", ""))
             fields["options"] = _options_cell(fields.get("options", ""))
