@@ -83,6 +83,15 @@ def compiler() -> str | None:
     return cc
 
 
+def sources_digest(*modules: str) -> str:
+    """A short hash of the source files ``modules`` (a key part of the code they write: any
+    edit there gives a new library)."""
+    digest = hashlib.sha256()
+    for module in modules:
+        digest.update(Path(module).read_bytes())
+    return digest.hexdigest()[:12]
+
+
 def library_key(description: str, function: ca.Function | str) -> str:
     """A file-name-safe key: the readable description and a hash of everything else (the
     Function, serialized, or a text that stands for it, e.g. a hash of its data)."""
@@ -236,12 +245,17 @@ def compiled_functions(
     lib = shared_library(fns, description, mode, first_use, key=key)
     if lib is None:
         return fns, VM
-    return list(_externals(str(lib), tuple(fn.name() for fn in fns))), COMPILED
+    return list(loaded(lib, *(fn.name() for fn in fns))), COMPILED
+
+
+def loaded(library: Path, *names: str) -> tuple[ca.Function, ...]:
+    """The Functions ``names`` of a library, loaded once per process through one handle
+    (so that they share the library's static data, e.g. the pieces' table registry)."""
+    return _externals(str(library), names)
 
 
 @functools.lru_cache(maxsize=64)
 def _externals(library: str, names: tuple[str, ...]) -> tuple[ca.Function, ...]:
-    """The Functions ``names`` of a library, loaded once per process (one handle)."""
     importer = ca.Importer(library, "dll")
     return tuple(ca.external(name, importer) for name in names)
 

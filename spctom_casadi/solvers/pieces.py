@@ -26,10 +26,8 @@ lookup is the spline's CasADi B-spline with its derivatives
 from __future__ import annotations
 
 import functools
-import hashlib
 import threading
 import weakref
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -128,10 +126,7 @@ def lookup_source(live: int) -> str:
 @functools.cache
 def _source_hash() -> str:
     """A hash of the modules that write the pieces: any edit there gives a new library."""
-    digest = hashlib.sha256()
-    for module in (__file__, intervals.__file__, nlp_derivatives.__file__):
-        digest.update(Path(module).read_bytes())
-    return digest.hexdigest()[:12]
+    return compiled.sources_digest(__file__, intervals.__file__, nlp_derivatives.__file__)
 
 
 def pieces_key(shape: NlpShape) -> tuple[str, str]:
@@ -165,8 +160,10 @@ class Pieces:
         if self.library is None:
             self.functions, self.code = built, compiled.VM
             return
-        self._importer = ca.Importer(str(self.library), "dll")  # one handle for all
-        self.functions = {k: ca.external(k, self._importer) for k in names}
+        *functions, self._kd, self._register = compiled.loaded(
+            self.library, *names, LOOKUP, REGISTER
+        )
+        self.functions = dict(zip(names, functions, strict=True))
         self.code = compiled.COMPILED
 
     def lookup(self, spline: CoefficientSpline):
@@ -178,8 +175,7 @@ class Pieces:
         if self.code == compiled.VM:
             kd = spline_taylor_function(spline.function, spline.outputs)
             return (lambda S, _table: kd.map(S.size2())(S)), kd, 0.0
-        slot = TableSlot(self._importer, str(self.library), spline.table)
-        kd = ca.external(LOOKUP, self._importer)
+        slot, kd = TableSlot(self._register, str(self.library), spline.table), self._kd
         return (lambda S, table: kd.map(S.size2())(S, table)), slot, float(slot.slot)
 
     @property
@@ -213,12 +209,11 @@ class TableSlot:
     _lock = threading.Lock()
     _used: dict[str, set[int]] = {}  # per library file: the slots in use
 
-    def __init__(self, importer: ca.Importer, library: str, table: np.ndarray) -> None:
+    def __init__(self, register: ca.Function, library: str, table: np.ndarray) -> None:
         self.table = np.ascontiguousarray(table, dtype=float)
         address = self.table.ctypes.data
         if address >= 2**53:  # carried as a double (user-space addresses are below 2^47)
             raise RuntimeError("the coefficient table's address does not fit a double")
-        register = ca.external(REGISTER, importer)
         used = TableSlot._used.setdefault(library, set())
         with TableSlot._lock:
             free = next((k for k in range(1, SLOTS) if k not in used), None)

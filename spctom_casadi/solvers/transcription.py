@@ -56,13 +56,11 @@ the elbow none, the Panda 1, the UR5 2 (docs/speed.md).
 from __future__ import annotations
 
 import functools
-import hashlib
 import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from pathlib import Path
 from types import SimpleNamespace
 from typing import NamedTuple
 
@@ -80,7 +78,7 @@ from spctom_casadi.problem.constraints import (
 )
 from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
 from spctom_casadi.problem.limits import Limits
-from spctom_casadi.solvers import intervals, nlp_derivatives
+from spctom_casadi.solvers import compiled, intervals, nlp_derivatives
 from spctom_casadi.solvers.certify import (
     DENSE_PER_INTERVAL,
     MAX_BACKOFFS,
@@ -728,10 +726,7 @@ def _source_hash() -> str:
     """A hash of the source of the code that assembles the NLP: this module, the interval
     expressions and the derivative assembly (a conservative key part: any edit there
     recompiles)."""
-    digest = hashlib.sha256()
-    for module in (__file__, intervals.__file__, nlp_derivatives.__file__):
-        digest.update(Path(module).read_bytes())
-    return digest.hexdigest()[:12]
+    return compiled.sources_digest(__file__, intervals.__file__, nlp_derivatives.__file__)
 
 
 def _check_limits(limits: Limits, n: int) -> None:
