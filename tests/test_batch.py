@@ -27,6 +27,7 @@ from spctom_casadi.batch.engine import Engine, Task
 from spctom_casadi.batch.jobs import read_jobs
 from spctom_casadi.batch.store import write_atomic
 from spctom_casadi.errors import ModelFileError
+from spctom_casadi.model.files import model_file
 from spctom_casadi.model.joint_path import waypoint_path
 from spctom_casadi.model.urdf import load_urdf
 from spctom_casadi.problem.dynamics import PathDynamics
@@ -219,6 +220,52 @@ def test_a_plan_that_no_longer_certifies_is_solved_again(tmp_path):
     np.savez(npz, **data)
     again = rows_by_job(batch.run(jobs, tmp_path / "out", workers=1, progress=False))
     assert again["p00"]["run"] == "solved" and again["p01"]["run"] == "resumed"
+
+
+def test_a_resumed_record_is_the_plans_own(tmp_path):
+    """A record edited after the run (a faster motion time, a lower ratio) is not what the
+    summary reports: the resumed job's record is rebuilt from the plan it names, whose
+    re-certification gives the real figures."""
+    jobs = _pctom_jobs(tmp_path, 2)
+    first = rows_by_job(batch.run(jobs, tmp_path / "out", workers=1, progress=False))
+    record_file = tmp_path / "out" / "plans" / "p00.json"
+    record = json.loads(record_file.read_text())
+    record["motion_time"], record["max_torque_ratio"] = 1.0, 0.5
+    record_file.write_text(json.dumps(record))
+    again = rows_by_job(batch.run(jobs, tmp_path / "out", workers=1, progress=False))
+    assert again["p00"]["run"] == "resumed"
+    assert again["p00"]["motion_time"] == first["p00"]["motion_time"]
+    # the first run's certificate and the reloaded plan's agree to round-off (store.py)
+    assert again["p00"]["max_torque_ratio"] == pytest.approx(first["p00"]["max_torque_ratio"])
+    assert json.loads(record_file.read_text())["motion_time"] == first["p00"]["motion_time"]
+
+
+def test_a_job_whose_input_went_bad_keeps_no_old_result(tmp_path):
+    """The path file of a planned job removed: the row is bad_input and the earlier
+    record and plan are gone (no success on disk that today's input does not give)."""
+    own = tmp_path / "own_path.toml"
+    own.write_text(model_file("paths", "parabolic").read_text())
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text(f'[[job]]\nname = "own"\npath = "{own}"\nmethod = "pctom"\n')
+    first = batch.run(jobs, tmp_path / "out", workers=1, progress=False)
+    assert first.rows[0]["status"] == "success"
+    own.unlink()
+    row = batch.run(jobs, tmp_path / "out", workers=1, progress=False).rows[0]
+    assert row["status"] == "bad_input" and "own_path.toml" in row["message"]
+    assert not list((tmp_path / "out" / "plans").iterdir())
+
+
+@pytest.mark.parametrize("inside", ["summary.csv", "plans/jobs.csv"])
+def test_a_job_file_the_batch_would_overwrite_is_refused(tmp_path, capsys, inside):
+    out = tmp_path / "out"
+    jobs = out / inside
+    jobs.parent.mkdir(parents=True)
+    jobs.write_text("name,path,method\na,parabolic,pctom\n")
+    before = jobs.read_bytes()
+    assert cli.main(["batch", str(jobs), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert str(jobs) in err and "outside --out" in err and "Traceback" not in err
+    assert jobs.read_bytes() == before and not (out / "plans" / "a.json").exists()
 
 
 def _records(plans: Path) -> dict[str, tuple[int, bytes]]:

@@ -3,7 +3,9 @@
 Resuming: a job whose record carries today's input fingerprint (job fields, model file
 texts, package version) is not solved again: a failure stays a failure, a success is
 re-certified by the dense check on its stored plan (a worker's task too) and solved again
-only if that fails. So a re-run after Ctrl-C or a crash does only what is left.
+only if that fails; the row reports the plan's own figures, not a possibly edited record.
+So a re-run after Ctrl-C or a crash does only what is left. A job whose input went bad loses
+its earlier record and plan.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 
 from spctom_casadi.batch.engine import Engine, Task
 from spctom_casadi.batch.jobs import Job, read_jobs
-from spctom_casadi.batch.store import Store, summary_row
+from spctom_casadi.batch.store import Store, summary_row, writes_to
 from spctom_casadi.batch.work import BAD_INPUT, ERROR, JobResult, run_job
 from spctom_casadi.errors import Status
 
@@ -56,7 +58,8 @@ def run(
     everything again. On Ctrl-C the summary of what is done is written and
     KeyboardInterrupt re-raised.
     """
-    jobs = read_jobs(jobs) if isinstance(jobs, str | Path) else list(jobs)
+    job_file = Path(jobs) if isinstance(jobs, str | Path) else None
+    jobs = read_jobs(jobs) if job_file is not None else list(jobs)
     stray = next((j for j in jobs if not isinstance(j, Job)), None)
     if stray is not None:
         raise TypeError(
@@ -67,6 +70,7 @@ def run(
     if len(set(names)) < len(names):  # a name is a job's identity: its files, its resume
         repeated = next(n for n in names if names.count(n) > 1)
         raise ValueError(f"job name {repeated!r} appears more than once")
+    _check_inputs_outside(out, jobs, job_file)
     store = Store(out)
     store.remove_temporaries()
     rows: dict[str, dict] = {}
@@ -91,12 +95,29 @@ def run(
     return Batch(ordered, files)
 
 
+def _check_inputs_outside(out: str | Path, jobs: list[Job], job_file: Path | None) -> None:
+    """ValueError for a job file or model file that the batch's own outputs would overwrite
+    (a summary file, or anything in the plans folder)."""
+    inputs = [("job file", job_file)] if job_file is not None else []
+    for job in jobs:
+        p = job.problem
+        fields = {"robot": p.robot, "path": p.path, "limits_file": p.limits_file}
+        inputs += [(f"job {job.name!r}: {k}", v) for k, v in fields.items()]
+    for what, name in inputs:
+        if name is not None and Path(name).is_file() and writes_to(out, name):
+            raise ValueError(
+                f"{what} {name} is where the batch writes its outputs ({out}/summary.* "
+                "and plans/): keep inputs outside --out"
+            )
+
+
 def _plan(job: Job, store: Store, retry_failed: bool, force: bool, remote: bool):
     """(task to run, None), or (None, summary row) for a job that needs no work. A plan to
     re-certify goes to a local worker as its file name (a remote one gets the bytes)."""
     try:
         fingerprint = job.fingerprint()
     except (ValueError, OSError) as err:  # a model file is missing: reported, retried next run
+        store.forget(job.name)
         return None, summary_row(job.name, {"status": BAD_INPUT, "message": str(err)}, "solved")
     record = None if force else store.record(job.name)
     previous = None
@@ -113,7 +134,7 @@ def _finish(task: Task, result: JobResult | None, error, store: Store) -> dict:
         record = {"status": ERROR, "message": f"worker: {type(error).__name__}: {error}"}
         return summary_row(task.key, record, "solved")
     if result.resumed:
-        return summary_row(task.key, store.record(task.key), "resumed")
+        return summary_row(task.key, store.resumed(task.key, result.record), "resumed")
     if result.status == Status.INTERRUPTED:  # Ipopt took this process's Ctrl-C: stop here
         raise KeyboardInterrupt
     store.write(result)

@@ -42,6 +42,15 @@ def write_atomic(path: Path, data: bytes) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def writes_to(out: str | Path, path: str | Path) -> bool:
+    """Whether a batch into ``out`` writes (or removes) ``path``: its summaries and plans."""
+    target, out = Path(path).resolve(), Path(out).resolve()
+    return target.parent == out / "plans" or target in (
+        out / "summary.csv",
+        out / "summary.parquet",
+    )
+
+
 class Store:
     """The output folder of a batch (created if missing)."""
 
@@ -72,6 +81,23 @@ class Store:
             return (self.plans / f"{name}.npz").read_bytes()
         except OSError:
             return None
+
+    def forget(self, name: str) -> None:
+        """Remove the job's record, then its plan: an earlier result that today's input no
+        longer gives is not left beside the new row."""
+        (self.plans / f"{name}.json").unlink(missing_ok=True)
+        (self.plans / f"{name}.npz").unlink(missing_ok=True)
+
+    def resumed(self, name: str, report: dict) -> dict:
+        """The record of a job resumed from its plan: the stored one if it agrees with the
+        plan's own report (the re-certification's), else rebuilt from that report, so that
+        an edited or stale record is not what the summary shows."""
+        stored = self.record(name) or {}
+        if _agrees(stored, report):
+            return stored
+        record = json.loads(json.dumps(stored | report, default=str))
+        write_atomic(self.plans / f"{name}.json", json.dumps(record, indent=2).encode())
+        return record
 
     def write(self, result: JobResult) -> None:
         """The plan (if any), then the record that makes the job count as done."""
@@ -119,3 +145,24 @@ def summary_row(name: str, record: dict | None, run: str) -> dict:
         "message": r.get("message", ""),
         "plan": r.get("plan"),
     }
+
+
+RATIO_AGREEMENT = 1e-6  # a plan's ratios re-evaluated by another route (compiled or not,
+# the path's code built or not) differ by round-off, ~1e-8; an edit is far larger
+
+
+def _agrees(stored: dict, report: dict) -> bool:
+    """The stored record says what the plan's report says: the same motion time, status,
+    method and grid exactly, the same worst ratios to round-off."""
+    exact = ("motion_time", "status", "method", "intervals", "robot", "path", "limits")
+    if any(stored.get(k) != report.get(k) for k in exact):
+        return False
+
+    def worst(record: dict) -> dict:
+        kinds = {k: record.get(k) for k in ("max_torque_ratio", "max_jerk_ratio")}
+        return (record.get("ratios") or {}) | {k: v for k, v in kinds.items() if v is not None}
+
+    ratios, given = worst(report), worst(stored)
+    if set(ratios) != set(given) or any(not isinstance(v, float) for v in given.values()):
+        return False
+    return all(abs(given[k] - v) <= RATIO_AGREEMENT for k, v in ratios.items())

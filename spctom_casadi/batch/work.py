@@ -72,8 +72,10 @@ def _run(job: Job, fingerprint: str, previous: bytes | str | None) -> JobResult:
     try:  # ModelFileError and PathError are ValueErrors; bad options are TypeErrors
         dyn = model(job)
         limits = job.problem.limits_for(dyn)
-        if previous is not None and _recertified(previous, dyn, planned_limits(job.method, limits)):
-            return JobResult(job.name, "success", resumed=True)
+        if previous is not None:
+            earlier = _recertified(previous, dyn, planned_limits(job.method, limits))
+            if earlier is not None:
+                return JobResult(job.name, "success", record=earlier.report(), resumed=True)
         outcome = solve_problem(dyn, limits, job.method, job.options)
     except (TypeError, ValueError) as err:
         raise _BadInput from err
@@ -102,15 +104,13 @@ def model(job: Job) -> PathDynamics:
     return cache[key]
 
 
-def _recertified(plan: bytes | str, dyn: PathDynamics, limits) -> bool:
-    """The earlier plan passes the dense check against today's model and limits."""
+def _recertified(plan: bytes | str, dyn: PathDynamics, limits) -> Trajectory | None:
+    """The earlier plan if it passes the dense check against today's model and limits."""
     try:
         source = io.BytesIO(plan) if isinstance(plan, bytes) else plan
-        Trajectory.load(source, dyn, limits).certified()
+        return Trajectory.load(source, dyn, limits).certified()
     except (PlanningError, ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile):
-        # violated, or a damaged file: solve again
-        return False
-    return True
+        return None  # violated, or a damaged file: solve again
 
 
 def _failure(job: Job, fingerprint: str, status: str, message: str, t0: float) -> JobResult:
