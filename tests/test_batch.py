@@ -566,6 +566,25 @@ def test_a_jobs_grid_size_has_a_bound(value):
         solvers.solve("ipopt", dyn, load_limits("elbow", "medium"), intervals=value)
 
 
+@pytest.mark.parametrize(
+    "method, option, value, bound",
+    [
+        ("ftm", "max_evaluations", 1e12, "integer from 1 to 1000000"),
+        ("ftm", "starts", 10**9, "list of 1 to 64"),  # once "'int' object is not iterable"
+        ("ftm", "reference_intervals", 10**9, "integer from 10 to 20000"),
+        ("ipopt", "max_intervals", 10**9, "integer from 4 to 5000"),
+        ("ipopt", "max_backoffs", 1000, "integer from 0 to 20"),
+    ],
+)
+def test_every_size_among_a_jobs_options_has_a_bound(method, option, value, bound):
+    # each size sets the work (an FTM of 1e12 evaluations runs for days): refused before
+    # any solve, naming the option, the value and the bound
+    from spctom_casadi.problem.dynamics import PathDynamics
+
+    dyn = PathDynamics(load_robot("elbow"), load_path("parabolic"))
+    with pytest.raises(ValueError, match=rf"{option} = .*{bound}"):
+        solvers.solve(method, dyn, load_limits("elbow", "medium"), **{option: value})
+
 def test_run_refuses_a_list_that_is_not_of_jobs(tmp_path):
     # a list of names (or file names) once failed with AttributeError deep inside
     with pytest.raises(TypeError, match=r"a list of Job objects.*'parabolic' \(str\)"):

@@ -71,14 +71,36 @@ def solve(method: str, dynamics, limits, **options):
 INTERVAL_BOUNDS = {"pctom": (10, 20_000), "ipopt": (4, 5_000), "ftm": (4, 5_000)}
 
 
+# The other sizes an option sets: the work grows with each (an FTM of 1e9 evaluations runs
+# for days), and a batch job's options come from a file.
+SIZE_BOUNDS = {
+    "max_intervals": (4, INTERVAL_BOUNDS["ipopt"][1]),  # the refined grid's ceiling
+    "reference_intervals": INTERVAL_BOUNDS["pctom"],  # the FTM's PCTOM
+    "max_backoffs": (0, 20),
+    "max_evaluations": (1, 1_000_000),
+    "restarts": (0, 100),
+    "workers": (1, 256),
+    "seed": (0, 2**32 - 1),
+}
+COUNT_BOUNDS = {"starts": 64, "knots": 500}  # the FTM's guesses and spline knots
+
+
 def _check_intervals(method: str, options: dict) -> None:
-    """``intervals``, where given, an integer within the method's :data:`INTERVAL_BOUNDS`
-    (ValueError naming the option and the bound: a batch job's options come from a file)."""
-    if "intervals" not in options or method not in INTERVAL_BOUNDS:
-        return
-    value, (lo, hi) = options["intervals"], INTERVAL_BOUNDS[method]
-    whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)
-    if not (whole and lo <= value <= hi):
-        raise ValueError(
-            f"intervals = {value!r}: the {method} grid is an integer from {lo} to {hi}"
-        )
+    """Every size among ``options`` within its bound: ``intervals`` within the method's
+    :data:`INTERVAL_BOUNDS`, the others within :data:`SIZE_BOUNDS` and
+    :data:`COUNT_BOUNDS` (ValueError naming the option and the bound)."""
+    sizes = {k: v for k, v in SIZE_BOUNDS.items() if k in options}
+    if "intervals" in options and method in INTERVAL_BOUNDS:
+        sizes["intervals"] = INTERVAL_BOUNDS[method]
+    for key, (lo, hi) in sizes.items():
+        value = options[key]
+        whole = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+        if value is not None and not (whole and lo <= value <= hi):
+            what = f"the {method} grid" if key == "intervals" else key
+            raise ValueError(f"{key} = {value!r}: {what} is an integer from {lo} to {hi}")
+    for key, most in COUNT_BOUNDS.items():
+        value = options.get(key)
+        if value is None or (key == "knots" and isinstance(value, str)):
+            continue
+        if not isinstance(value, list | tuple) or not 1 <= len(value) <= most:
+            raise ValueError(f"{key} = {value!r}: a list of 1 to {most} entries")
