@@ -585,6 +585,7 @@ def test_every_size_among_a_jobs_options_has_a_bound(method, option, value, boun
     with pytest.raises(ValueError, match=rf"{option} = .*{bound}"):
         solvers.solve(method, dyn, load_limits("elbow", "medium"), **{option: value})
 
+
 def test_run_refuses_a_list_that_is_not_of_jobs(tmp_path):
     # a list of names (or file names) once failed with AttributeError deep inside
     with pytest.raises(TypeError, match=r"a list of Job objects.*'parabolic' \(str\)"):

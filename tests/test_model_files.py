@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import spctom_casadi
-from spctom_casadi import Limits, ModelFileError, PathDynamics, PathError
+from spctom_casadi import Limits, ModelFileError, PathDynamics, PathError, solvers
 from spctom_casadi.model.files import (
     builtin_names,
     limit_set_names,
@@ -352,3 +352,23 @@ def test_builtin_models_found_from_installed_package(tmp_path):
     ).stdout.split()
     assert all(line.startswith(str(site)) for line in out[:3]), out
     assert out[3] == "high"
+
+
+@pytest.mark.parametrize("method", ["pctom", "ipopt", "quintic"])
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        ({"torque_min": [140, 140, 50], "torque_max": [-140, -140, -50]}, "min 140 >= max -140"),
+        ({"torque_max": [np.nan, 140, 50]}, "torque limits must be finite"),
+        ({"torque_max": ["a", 1, 1]}, "torque_max must be numbers"),
+        ({"velocity_max": [0.0, 1.0, 1.0]}, "velocity_max needs 3 positive finite entries"),
+        ({"tool_speed_max": [1.0, 2.0]}, "tool_speed_max is one number"),
+    ],
+)
+def test_limits_built_directly_are_validated_before_a_solve(method, fields, message):
+    """Limits built in Python (no file, so no reader's check) are checked by every solver:
+    a swapped or NaN torque range, a zero velocity limit once planned without complaint."""
+    dyn = PathDynamics(load_robot("elbow"), load_path("parabolic"))
+    given = {"torque_min": [-140, -140, -50], "torque_max": [140, 140, 50]} | fields
+    with pytest.raises(ValueError, match=message):
+        solvers.solve(method, dyn, Limits(**given))

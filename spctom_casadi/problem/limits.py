@@ -8,7 +8,7 @@ check, the model files, the spline problem and the plots take it from there.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -127,6 +127,23 @@ class Limits:
     # norm may reach sqrt(3) times it; a per-axis bound is linear in (sdd, sd^2), a norm not)
     tool_acceleration_max: float | None = None
 
+    def __post_init__(self) -> None:
+        # Only coerced here; the values are validated where they are read (naming the file)
+        # and again by check_robot before any solve (Limits built directly in Python).
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "name" or v is None:
+                continue
+            try:
+                value = np.asarray(v, dtype=float)
+            except (TypeError, ValueError) as err:
+                what = f"limits {self.name!r}: {f.name}"
+                raise ValueError(f"{what} must be numbers, got {v!r}") from err
+            scalar = f.name.startswith("tool_")
+            if scalar and value.size != 1:
+                raise ValueError(f"limits {self.name!r}: {f.name} is one number, got {v!r}")
+            object.__setattr__(self, f.name, float(value) if scalar else value.ravel())
+
     @classmethod
     def symmetric(
         cls, torque, jerk=None, name: str = "custom", n: int | None = None, source: str = "limits"
@@ -231,8 +248,11 @@ class Limits:
         )
 
     def check_robot(self, n: int) -> None:
+        """ValueError unless these limits are valid (:meth:`validated`) and for ``n``
+        joints: every solver calls it, so Limits built directly are checked too."""
         if self.n != n:
             raise ValueError(f"limits {self.name!r} have {self.n} joints, the robot has {n}")
+        self.validated(f"limits {self.name!r}")
 
 
 def _check_pair(lo: np.ndarray, hi: np.ndarray, what: str, source: str, n: int) -> None:

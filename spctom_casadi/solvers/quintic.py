@@ -216,6 +216,7 @@ def stretch_to_limits(
     another solver, which certifies its own plan).
     """
     start = time.perf_counter()
+    limits.check_robot(dynamics.n)
     u = np.linspace(0.0, 1.0, samples)
     s, ds, dds, ddds = quintic_profile(u)
     co = dynamics.evaluate(s)
