@@ -478,6 +478,26 @@ def test_branching_tree_needs_a_tip(tmp_path):
     np.testing.assert_allclose(dG, [0.5 * 9.81 * 0.5 * np.cos(0.4), 0.0], atol=TIGHT)
 
 
+def test_a_chain_ending_in_a_gripper_joint_needs_a_tip(tmp_path):
+    """The Unitree Z1's single jaw joint once became the arm's 7th axis: a chain found without
+    a tip that ends in a joint named like an end effector's is refused, naming the joint and
+    the link to give; with that tip the arm loads, the jaw held at zero (a rigid body)."""
+    text = PLANAR.read_text().replace(
+        '<link name="tool_link"/>',
+        '<link name="tool_link"/>\n<joint name="gripper" type="revolute"><parent link="tool_link"/>'
+        '<child link="jaw"/><axis xyz="0 0 1"/><limit lower="0" upper="1" effort="5" '
+        'velocity="1"/></joint>\n<link name="jaw"><inertial><mass value="0.1"/><inertia '
+        'ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>',
+    )
+    path = tmp_path / "gripper.urdf"
+    path.write_text(text)
+    with pytest.raises(URDFError, match=r"'gripper' \(link 'jaw'\).*tip_link='tool_link'"):
+        load_urdf(path)
+    with pytest.warns(URDFWarning, match="gripper.*held at zero"):
+        assert load_urdf(path, tip_link="tool_link").n == 2
+    assert load_urdf(path, tip_link="jaw").n == 3  # the jaw as an axis, when asked for
+
+
 def test_massless_links(tmp_path):
     def strip(link_name):
         return lambda r: _link(r, link_name).remove(_link(r, link_name).find("inertial"))

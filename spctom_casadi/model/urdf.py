@@ -32,7 +32,10 @@ What is read and decided:
   world; subtrees off the chain are rigid bodies carried by their chain link, held at zero
   joint position (a warning names any moving joint so held, e.g. gripper fingers).
 - rejected (URDFError naming the file and the joint): mimic, floating and planar joints on the
-  chain, unknown joint types, a tree that branches without ``tip_link``, a missing file.
+  chain, unknown joint types, a tree that branches without ``tip_link``, a missing file, and
+  a chain found without ``tip_link`` whose last moving joint is named like an end
+  effector's (grip, finger, jaw, hand, claw in the joint's or its link's name: the Z1's and
+  the SO-100's jaw), which would otherwise plan the gripper as the arm's last axis.
 - a moving link without ``<inertial>`` is massless, as the URDF spec says, with a warning; if
   M(q) is then singular, loading fails naming the joints.
 - limits: ``<limit effort velocity lower upper>`` of the chain joints become
@@ -306,6 +309,23 @@ def _auto_tip(base: str, children: dict, src: str) -> str:
     )
 
 
+END_EFFECTOR_WORDS = ("grip", "finger", "jaw", "hand", "claw")
+
+
+def _refuse_end_effector_joint(last: _Joint, src: str) -> None:
+    """A chain found without ``tip_link`` must not end in a gripper's own joint (the Unitree
+    Z1's single jaw makes a 7th "arm" joint): by its name, or its child link's, refused
+    with the link to give as the tip instead."""
+    names = f"{last.name} {last.child}".lower()
+    if any(word in names for word in END_EFFECTOR_WORDS):
+        raise URDFError(
+            f"{src}: the chain's last moving joint {last.name!r} (link {last.child!r}) looks "
+            f"like an end effector's, not the arm's: give the tip link, e.g. "
+            f"tip_link={last.parent!r} (--tip {last.parent}) for the arm without it, or "
+            f"tip_link={last.child!r} to plan the joint as an axis"
+        )
+
+
 def _pick_tip(candidates: list[str], frames: dict, src: str) -> str:
     """``tool0`` if among the equivalent leaves, else the first in the file (warned)."""
     if "tool0" in candidates:
@@ -394,6 +414,8 @@ def parse_urdf(
     moving = [j for j in path_joints if j.kind != "fixed"]
     if not moving:
         raise URDFError(f"{src}: no moving joint between {base_link!r} and {tip!r}")
+    if tip_link is None:
+        _refuse_end_effector_joint(moving[-1], src)
     origins, bodies, frames = _segments(
         base_link, {j.name for j in path_joints}, children, links, src
     )
