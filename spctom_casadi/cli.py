@@ -340,12 +340,24 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def _joint_values(text: str | None):
-    """'2.0' (every joint) or '2,2,3,...' (per joint)."""
-    if text is None:
-        return None
-    values = [float(v) for v in text.split(",")]
+def _joint_values(text: str):
+    """'2.0' (every joint) or '2,2,3,...' (per joint): the type of retime's limit options."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected one number, or one per joint separated by commas (2 or 2,2,3), got {text!r}"
+        ) from None
     return values[0] if len(values) == 1 else np.asarray(values)
+
+
+def _position_limits(args) -> tuple | None:
+    given = (args.position_min, args.position_max)
+    if all(g is None for g in given):
+        return None
+    if any(g is None for g in given):
+        raise ValueError("retime: give both --position-min and --position-max, or neither")
+    return given
 
 
 def cmd_retime(args) -> int:
@@ -357,12 +369,13 @@ def cmd_retime(args) -> int:
     try:
         traj = retime(
             waypoints,
-            velocity=_joint_values(args.velocity),
-            acceleration=_joint_values(args.acceleration),
-            jerk=_joint_values(args.jerk),
+            velocity=args.velocity,
+            acceleration=args.acceleration,
+            jerk=args.jerk,
             duration=args.duration,
             method=args.method,
             joint_names=names,
+            position_limits=_position_limits(args),
             name=str(args.waypoints),
             **options,
         )
@@ -522,8 +535,16 @@ def parser() -> argparse.ArgumentParser:
     for name, unit in (("velocity", "rad/s"), ("acceleration", "rad/s^2"), ("jerk", "rad/s^3")):
         p.add_argument(
             f"--{name}",
+            type=_joint_values,
             required=name == "acceleration",
             help=f"|joint {name}| limit [{unit}]: one value, or one per joint (a,b,c,...)",
+        )
+    for end in ("min", "max"):
+        p.add_argument(
+            f"--position-{end}",
+            type=_joint_values,
+            help=f"joint position {end} [rad], one value or one per joint: the spline through "
+            "the waypoints is kept inside (give both; a negative list as --position-min=-1,-2)",
         )
     p.add_argument("--duration", type=DURATION, help="a fixed motion time [s] (>= the optimum)")
     p.add_argument(

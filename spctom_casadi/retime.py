@@ -63,11 +63,30 @@ def kinematic_limits(n: int, velocity=None, acceleration=None, jerk=None) -> Lim
     """Symmetric joint limits (scalars or n-vectors) as the kinematic robot's rows."""
     if acceleration is None:
         raise ValueError("retiming needs joint acceleration limits (--acceleration)")
-    acc = np.broadcast_to(np.asarray(acceleration, float), (n,))
-    jrk = None if jerk is None else np.broadcast_to(np.asarray(jerk, float), (n,))
+    acc = _per_joint(acceleration, n, "acceleration")
+    jrk = None if jerk is None else _per_joint(jerk, n, "jerk")
     name = "kinematic v/a" + ("/j" if jerk is not None else "")
     limits = Limits.symmetric(acc, jrk, name=name, source="retime limits")
-    return limits if velocity is None else limits.with_joint_limits(velocity=velocity)
+    if velocity is None:
+        return limits
+    return limits.with_joint_limits(velocity=_per_joint(velocity, n, "velocity"))
+
+
+def _per_joint(value, n: int, what: str) -> np.ndarray:
+    """One limit for every joint or one per joint, each positive and finite; ValueError
+    naming the limit (the kinematic robot's rows call acceleration "torque")."""
+    try:
+        v = np.asarray(value, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"retime: the {what} limit must be numbers, got {value!r}") from None
+    if v.size not in (1, n):
+        raise ValueError(
+            f"retime: the {what} limit has {v.size} values: give one for every joint or one "
+            f"per joint ({n})"
+        )
+    if not np.all(np.isfinite(v) & (v > 0)):
+        raise ValueError(f"retime: the {what} limit must be positive and finite, got {v.tolist()}")
+    return np.broadcast_to(v, (n,)).copy()
 
 
 def retime(

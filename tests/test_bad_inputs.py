@@ -512,9 +512,49 @@ OPTION_CASES += [
         ("--rate", ("0", "inf", "nan", "1e9")),
         ("--intervals", ("0", "10000000")),
         ("--duration", ("0", "-1", "nan", "inf")),
+        ("--velocity", ("2,x", "fast")),  # once numpy's "could not convert string to float"
+        ("--acceleration", ("5,,5",)),
+        ("--position-max", ("high",)),
     )
     for value in values
 ]
+W2 = {"w.csv": "0,0\n1,0.5\n"}  # two joints
+RETIME_VALUE_CASES = [
+    Case(
+        f"retime-{what}-{id}",
+        ["retime", "{tmp}/w.csv", "--acceleration", "5", f"--{what}", value],
+        message,
+        what,  # the limit by name: the kinematic robot's acceleration rows are its "torque"
+        W2,
+    )
+    for what, value, id, message in (
+        ("acceleration", "5,5,5", "count", "3 values: give one for every joint or one per joint"),
+        ("velocity", "0", "zero", "positive and finite"),
+        ("jerk", "inf", "infinite", "positive and finite"),
+        ("acceleration", "nan", "nan", "positive and finite"),
+    )
+]
+RETIME_POSITION_CASES = [
+    Case(
+        f"retime-position-{id}",
+        ["retime", "{tmp}/w.csv", "--acceleration", "5", *extra],
+        message,
+        names,
+        W2,
+    )
+    for id, extra, message, names in (
+        ("min-only", ["--position-min=-1"], "both --position-min and --position-max", "position"),
+        ("swapped", ["--position-min", "1", "--position-max=-1"], "lower < upper", r"w\.csv"),
+        ("count", ["--position-min=-1,-1,-1", "--position-max", "1"], "one per joint", r"w\.csv"),
+        (
+            "waypoint-outside",
+            ["--position-min=-1", "--position-max", "0.9"],
+            "waypoint 1",
+            r"w\.csv",
+        ),
+    )
+]
+OPTION_CASES += RETIME_VALUE_CASES + RETIME_POSITION_CASES
 
 PROC = "/proc/spctom-no-such-folder"  # not creatable, even by root
 OUTPUT_CASES = [

@@ -112,3 +112,22 @@ def test_cli_retime(tmp_path, capsys):
     assert "worst ratios velocity" in capsys.readouterr().out and out.exists()
     assert main([*argv, "--duration", "0.01"]) == 2
     assert "shorter than the time-optimal" in capsys.readouterr().err
+
+
+def test_cli_retime_keeps_position_limits(tmp_path):
+    """--position-min/--position-max keep the spline through the waypoints inside them: the
+    natural spline through 0, 1, 1, 0 overshoots 1 between the two 1s (the check's
+    independent reason), the kept one stays below 1 at 2 kHz (up to the spline's own 1e-9
+    position tolerance)."""
+    wp = tmp_path / "wp.csv"
+    wp.write_text("0,0\n1,0.2\n1,0.4\n0,0.6\n")
+
+    def highest(*extra) -> float:
+        out = tmp_path / "plan.csv"
+        argv = ["retime", str(wp), "--acceleration", "5", "--csv", str(out), "--rate", "2000"]
+        assert main([*argv, *extra]) == 0
+        data = np.genfromtxt(out, delimiter=",", names=True)
+        return float(data["q1"].max())
+
+    assert highest() > 1.005  # 1.008 on the quintic spline: the overshoot is real
+    assert highest("--position-min=-2", "--position-max", "1") <= 1.0 + 1e-9

@@ -272,7 +272,18 @@ def _position_bounds(name: str, limits, q: np.ndarray) -> tuple[np.ndarray, np.n
         (limits.lower, limits.upper) if hasattr(limits, "lower") else (limits[0], limits[1])
     )
     n = q.shape[1]
-    lower, upper = (np.broadcast_to(np.asarray(b, float), (n,)) for b in (lower, upper))
+    lower, upper = (np.asarray(b, float).ravel() for b in (lower, upper))
+    if {lower.size, upper.size} - {1, n}:
+        raise ValueError(
+            f"joint path {name!r}: position limits need one value or one per joint ({n}), "
+            f"got {lower.size} lower and {upper.size} upper"
+        )
+    lower, upper = np.broadcast_to(lower, (n,)), np.broadcast_to(upper, (n,))
+    if not np.all(np.isfinite(lower) & np.isfinite(upper) & (lower < upper)):
+        raise ValueError(
+            f"joint path {name!r}: position limits must be finite with lower < upper, got "
+            f"lower {lower.tolist()}, upper {upper.tolist()}"
+        )
     out = np.argwhere((q < lower - POSITION_TOL) | (q > upper + POSITION_TOL))
     if out.size:
         i, j = out[0]
