@@ -586,6 +586,25 @@ def test_every_size_among_a_jobs_options_has_a_bound(method, option, value, boun
         solvers.solve(method, dyn, load_limits("elbow", "medium"), **{option: value})
 
 
+def test_jobs_sharing_a_model_report_their_own_path(tmp_path):
+    """Two jobs on the same waypoints share one built model (work.model); the path name in
+    each row is the waypoints' own (by content), never the other job's name; other
+    waypoints get another name."""
+    rows = "[[0.1, 0.9, -1.2], [-0.5, 0.9, -1.2], [0.1, 0.6, -1.1]]"
+    other = "[[0.1, 0.9, -1.2], [-0.4, 0.9, -1.2], [0.1, 0.6, -1.1]]"
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text(
+        "".join(
+            f'[[job]]\nname = "{n}"\nwaypoints = {w}\nmethod = "pctom"\nlimits = "{lim}"\n'
+            for n, w, lim in (("a", rows, "low"), ("b", rows, "high"), ("c", other, "low"))
+        )
+    )
+    got = rows_by_job(batch.run(jobs, tmp_path / "out", workers=1, progress=False))
+    assert {r["status"] for r in got.values()} == {"success"}
+    assert got["a"]["path"] == got["b"]["path"] != got["c"]["path"]
+    assert all(r["path"].startswith("waypoints 3x3 #") for r in got.values())
+
+
 def test_run_refuses_a_list_that_is_not_of_jobs(tmp_path):
     # a list of names (or file names) once failed with AttributeError deep inside
     with pytest.raises(TypeError, match=r"a list of Job objects.*'parabolic' \(str\)"):

@@ -10,9 +10,12 @@ solver certifies its result by the dense check before returning it, and turns a
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass
 from pathlib import Path as FsPath
+
+import numpy as np
 
 from spctom_casadi import solvers
 from spctom_casadi.errors import ModelFileError, PlanningError
@@ -72,6 +75,19 @@ class Problem:
         return (files.path_robot(self.path) if self.path else None) or DEFAULT_ROBOT
 
     @property
+    def waypoints_name(self) -> str:
+        """The name of the path through ``waypoints``: by its content, not the job's, since
+        jobs with the same waypoints share one built model (and so its path's name)."""
+        try:
+            rows = np.asarray(self.waypoints, float)
+        except (TypeError, ValueError):  # ragged or not numbers: waypoint_path says which
+            return "waypoints"
+        if rows.ndim != 2:
+            return "waypoints"
+        digest = hashlib.sha256(rows.tobytes()).hexdigest()[:8]
+        return f"waypoints {rows.shape[0]}x{rows.shape[1]} #{digest}"
+
+    @property
     def is_urdf(self) -> bool:
         return FsPath(self.robot or "").suffix == ".urdf"
 
@@ -87,7 +103,7 @@ class Problem:
     def dynamics(self, robot: Robot | None = None, compile="auto") -> PathDynamics:
         robot = robot or self.load_robot()
         if self.waypoints is not None:
-            path = waypoint_path(self.name or "waypoints", self.waypoints)
+            path = waypoint_path(self.waypoints_name, self.waypoints)
         else:
             path = files.load_robot_path(self.path, robot)
         return PathDynamics(
