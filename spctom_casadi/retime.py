@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi import solvers
+from spctom_casadi.model import files
 from spctom_casadi.model.joint_path import JointPath, waypoint_path
 from spctom_casadi.model.robot import Robot
 from spctom_casadi.problem.dynamics import PathDynamics
@@ -166,25 +167,26 @@ def read_waypoints(path) -> tuple[np.ndarray, tuple[str, ...]]:
     """Waypoints from a CSV file: one row per waypoint, one column per joint, an optional
     header row of joint names; errors name the file and the line."""
     import csv
+    import io
 
     rows, names = [], ()
-    with open(path, newline="") as fh:
-        for line, row in enumerate(csv.reader(fh), start=1):
-            cells = [c.strip() for c in row]
-            if not cells or all(not c for c in cells) or cells[0].startswith("#"):
-                continue
-            try:
-                rows.append([float(c) for c in cells])
-            except ValueError:
-                if rows or names:
-                    raise ValueError(f"{path}, line {line}: not a row of numbers: {row}") from None
-                names = tuple(cells)
-                continue
-            if len(rows[-1]) != len(rows[0]) or (names and len(rows[-1]) != len(names)):
-                raise ValueError(
-                    f"{path}, line {line}: {len(rows[-1])} values, expected "
-                    f"{len(names) or len(rows[0])}"
-                )
+    text = files.read_text(path, "waypoints CSV file")
+    for line, row in enumerate(csv.reader(io.StringIO(text, newline="")), start=1):
+        cells = [c.strip() for c in row]
+        if not cells or all(not c for c in cells) or cells[0].startswith("#"):
+            continue
+        try:
+            rows.append([float(c) for c in cells])
+        except ValueError:
+            if rows or names:
+                raise ValueError(f"{path}, line {line}: not a row of numbers: {row}") from None
+            names = tuple(cells)
+            continue
+        if len(rows[-1]) != len(rows[0]) or (names and len(rows[-1]) != len(names)):
+            raise ValueError(
+                f"{path}, line {line}: {len(rows[-1])} values, expected "
+                f"{len(names) or len(rows[0])}"
+            )
     if len(rows) < 2:
         raise ValueError(f"{path}: need at least 2 waypoint rows, found {len(rows)}")
     return np.asarray(rows, float), names

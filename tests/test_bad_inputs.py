@@ -758,7 +758,33 @@ URDF_CASES = [
     ),
 ]
 
+BINARY = bytes(range(240, 256)) * 8  # not UTF-8 from its first byte: a file given by mistake
+# files that are no text: once a bare "'utf-8' codec can't decode byte" naming no file
+TEXT_FILE_CASES = [
+    Case(
+        f"binary-{name.replace('.', '-')}",
+        [*argv, f"{{tmp}}/{name}", *rest],
+        "not a text \\(UTF-8\\)",
+        re.escape(name),
+        {name: BINARY},
+    )
+    for name, argv, rest in (
+        ("jobs.toml", ["batch"], ["--out", "{tmp}/out/batch"]),
+        ("jobs.csv", ["batch"], ["--out", "{tmp}/out/batch"]),
+        ("waypoints.csv", ["retime"], ["--acceleration", "5"]),
+    )
+] + [
+    Case(
+        "retime-waypoints-is-a-folder",
+        ["retime", "{tmp}/folder", "--acceleration", "5"],
+        "cannot be read",
+        "folder",
+        {"folder/x": "0,0\n"},
+    )
+]
+
 CASES = ROBOT_CASES + PATH_CASES + LIMITS_CASES + OPTION_CASES + OUTPUT_CASES + URDF_CASES
+CASES += TEXT_FILE_CASES
 OUTPUT_OPTIONS = {
     "solve": ("json", "csv", "plot"),
     "simulate": ("json", "plot"),

@@ -370,12 +370,31 @@ def test_dask_local_cluster_gives_the_same_results(first_run, tmp_path):
         ('[[job]]\nname = "a b"\n', "line 1: job name 'a b'"),
         ('[[job]]\nname = "a"\nwaypoints = [[0, 1, 2]]\npath = "line"\n',
          "line 1: problem 'a': give a path or waypoints (exactly one)"),
+        # once numpy's "inhomogeneous shape" and "could not convert string to float"
+        ('[[job]]\nname = "a"\nwaypoints = [[0, 1], [2]]\n', "line 1: waypoints must be rows"),
+        ('[[job]]\nname = "a"\nwaypoints = "0 1; 2 3"\n', "line 1: waypoints must be rows"),
+        ('[[job]]\nname = "a"\nwaypoints = [["a", 1], [2, 3]]\n', "line 1: waypoints must be"),
+        ('[[job]]\nname = "a"\njerk_scale = inf\n', "line 1: jerk_scale must be a finite"),
     ],
 )  # fmt: skip
 def test_job_file_errors_name_the_line(tmp_path, text, fragment):
     (tmp_path / "jobs.toml").write_text(text)
     with pytest.raises(ModelFileError, match=re.escape("jobs.toml, " + fragment)):
         read_jobs(tmp_path / "jobs.toml")
+
+
+@pytest.mark.parametrize(
+    "options, fragment",
+    [
+        ('{ max_time = "x" }', "max_time = 'x': a number"),  # once a Python operator error
+        ('{ tolerance = "0.1" }', "tolerance = '0.1': a number"),
+        ("{ knots = [0.5, true] }", "knots = [0.5, True]: the entries must be numbers"),
+    ],
+)
+def test_a_jobs_option_of_the_wrong_type_is_named(tmp_path, options, fragment):
+    (tmp_path / "jobs.toml").write_text(f'[[job]]\nname = "a"\noptions = {options}\n')
+    row = batch.run(tmp_path / "jobs.toml", tmp_path / "out", workers=1, progress=False).rows[0]
+    assert row["status"] == "bad_input" and fragment in row["message"]
 
 
 def test_csv_job_file_reads_like_toml(tmp_path):
@@ -658,7 +677,7 @@ def test_a_scheduler_address_that_is_no_scheduler_is_refused_in_one_line(tmp_pat
         (
             "scale.toml",
             '[[job]]\nname = "a"\npath = "parabolic"\njerk_scale = "2"\n',
-            r"line 1: jerk_scale must be a number, got '2'",
+            r"line 1: jerk_scale must be a finite number, got '2'",
         ),
         (
             "opts.toml",

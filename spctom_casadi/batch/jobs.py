@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import re
 import tomllib
 from dataclasses import asdict, dataclass, field
@@ -34,6 +35,7 @@ from typing import Any
 import spctom_casadi
 from spctom_casadi.batch.problem import Problem
 from spctom_casadi.errors import ModelFileError
+from spctom_casadi.model import files
 from spctom_casadi.solvers import METHODS
 
 PROBLEM_KEYS = (
@@ -98,6 +100,17 @@ NUMBER_KEYS = ("jerk_scale", "tool_speed", "tool_acceleration")
 TEXT_KEYS = ("name", "method", "path", "robot", "tip", "branch", "limits", "limits_file")
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _is_rows(value) -> bool:
+    rows = value if isinstance(value, list | tuple) else None
+    if not rows or not all(isinstance(r, list | tuple) and r for r in rows):
+        return False
+    return len({len(r) for r in rows}) == 1 and all(_is_number(v) for r in rows for v in r)
+
+
 def _check_types(fields: dict[str, Any]) -> None:
     """ValueError naming the key and the type it needs, for a value of another type."""
 
@@ -109,9 +122,10 @@ def _check_types(fields: dict[str, Any]) -> None:
             continue
         if key in BOOLEAN_KEYS and not isinstance(value, bool):
             raise bad(key, "true or false")
-        number = isinstance(value, int | float) and not isinstance(value, bool)
-        if key in NUMBER_KEYS and not number:
-            raise bad(key, "a number")
+        if key in NUMBER_KEYS and not _is_number(value):
+            raise bad(key, "a finite number")
+        if key == "waypoints" and not _is_rows(value):
+            raise bad(key, "rows of numbers of one length ([[q11, q12], [q21, q22], ...])")
         if key in TEXT_KEYS and not isinstance(value, str):
             raise bad(key, "a string")
         if key == "options" and not isinstance(value, dict):
@@ -123,7 +137,7 @@ def read_jobs(path: str | FsPath) -> list[Job]:
     path = FsPath(path)
     if not path.is_file():
         raise ModelFileError(f"no such job file: {path}")
-    text = path.read_text()
+    text = files.read_text(path, "job file")
     if path.suffix == ".toml":
         entries = _toml_entries(path, text)
     elif path.suffix == ".csv":
@@ -209,7 +223,13 @@ def _csv_entries(text: str) -> list[tuple[int, dict]]:
 def _waypoints_cell(cell: str):
     if not cell:
         return None
-    return [[float(v) for v in row.replace(",", " ").split()] for row in cell.split(";")]
+    rows = [row.replace(",", " ").split() for row in cell.split(";")]
+    try:
+        return [[float(v) for v in row] for row in rows]
+    except ValueError:
+        raise ValueError(
+            f"waypoints must be rows of numbers (q11 q12; q21 q22), got {cell!r}"
+        ) from None
 
 
 def _options_cell(cell: str) -> dict:

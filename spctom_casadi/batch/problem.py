@@ -167,7 +167,9 @@ class Problem:
 
 def _text(kind: str, name_or_path: str) -> str:
     if FsPath(name_or_path).suffix == ".urdf":
-        return FsPath(name_or_path).read_text()
+        if not FsPath(name_or_path).is_file():
+            raise ModelFileError(f"no such URDF file: {name_or_path}")
+        return files.read_text(name_or_path, "URDF file")
     return files.model_file(kind, name_or_path).read_text()  # the loaders' own lookup
 
 

@@ -30,19 +30,23 @@ NONE = "none"  # the explicit "no limit" of an optional limit (TOML has no null)
 S_CHECK = np.linspace(0.0, 1.0, 2001)  # where a path's r(s) must be finite (PathDynamics' grid)
 
 
+def read_text(path: str | FsPath, what: str) -> str:
+    """The UTF-8 text of a file; ModelFileError naming the file for one that is not text (a
+    binary file given by mistake) or cannot be read."""
+    try:
+        return FsPath(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ModelFileError(f"{path}: not a text (UTF-8) {what} (byte {err.start})") from err
+    except OSError as err:
+        raise ModelFileError(f"{path}: cannot be read ({err.strerror})") from err
+
+
 class _File:
     """A TOML file's data and text, to name lines in error messages."""
 
     def __init__(self, kind: str, name_or_path: str | FsPath) -> None:
         self.path = _locate(kind, name_or_path)
-        try:
-            self.text = self.path.read_text(encoding="utf-8")
-        except UnicodeDecodeError as err:
-            raise ModelFileError(
-                f"{self.path}: not a text (UTF-8 TOML) {_noun(kind)} file (byte {err.start})"
-            ) from err
-        except OSError as err:
-            raise ModelFileError(f"{self.path}: cannot be read ({err.strerror})") from err
+        self.text = read_text(self.path, f"TOML {_noun(kind)} file")
         try:
             self.data = tomllib.loads(self.text)
         except tomllib.TOMLDecodeError as err:

@@ -33,7 +33,7 @@ def solve(method: str, dynamics, limits, **options):
     Tool-speed and tool-acceleration limits need a tool point
     (:attr:`PathDynamics.has_tool_point`).
     """
-    _check_intervals(method, options)
+    _check_options(method, options)
     if limits.has_tool_limits and not dynamics.has_tool_point:
         raise ValueError(
             f"tool limits on path {dynamics.path.name!r}: the path has no tool point "
@@ -83,12 +83,18 @@ SIZE_BOUNDS = {
     "seed": (0, 2**32 - 1),
 }
 COUNT_BOUNDS = {"starts": 64, "knots": 500}  # the FTM's guesses and spline knots
+# Options that are real numbers (each solver checks its own ranges), so that a string from a
+# job file is refused by name rather than deep in the arithmetic
+NUMBER_OPTIONS = (
+    "tolerance", "max_time", "duration", "v_max", "a_max", "refine_tol", "step", "tol", "blend",
+)  # fmt: skip
 
 
-def _check_intervals(method: str, options: dict) -> None:
+def _check_options(method: str, options: dict) -> None:
     """Every size among ``options`` within its bound: ``intervals`` within the method's
     :data:`INTERVAL_BOUNDS`, the others within :data:`SIZE_BOUNDS` and
-    :data:`COUNT_BOUNDS` (ValueError naming the option and the bound)."""
+    :data:`COUNT_BOUNDS`; the :data:`NUMBER_OPTIONS` numbers (ValueError naming the option
+    and what it needs)."""
     sizes = {k: v for k, v in SIZE_BOUNDS.items() if k in options}
     if "intervals" in options and method in INTERVAL_BOUNDS:
         sizes["intervals"] = INTERVAL_BOUNDS[method]
@@ -104,3 +110,13 @@ def _check_intervals(method: str, options: dict) -> None:
             continue
         if not isinstance(value, list | tuple) or not 1 <= len(value) <= most:
             raise ValueError(f"{key} = {value!r}: a list of 1 to {most} entries")
+        flat = [x for v in value for x in (v if isinstance(v, list | tuple) else [v])]
+        if not all(_is_real(x) for x in flat):
+            raise ValueError(f"{key} = {value!r}: the entries must be numbers")
+    for key in NUMBER_OPTIONS:
+        if options.get(key) is not None and not _is_real(options[key]):
+            raise ValueError(f"{key} = {options[key]!r}: a number")
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
