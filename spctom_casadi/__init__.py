@@ -5,6 +5,7 @@ coefficients by AD); :class:`Limits` bound torques and torque rates; solvers ret
 :class:`~spctom_casadi.trajectory.Trajectory` checked densely against the limits.
 """
 
+from spctom_casadi import online  # noqa: E402  (after Trajectory: it builds on it)
 from spctom_casadi.errors import ModelFileError, PathError, PlanningError, Status
 from spctom_casadi.model.files import load_limits, load_path, load_robot
 from spctom_casadi.model.joint_limits import JointLimits
@@ -14,6 +15,7 @@ from spctom_casadi.model.pose_path import PosePath
 from spctom_casadi.model.robot import Friction, Robot
 from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.states import State, stop_at
 from spctom_casadi.retime import retime
 from spctom_casadi.trajectory import Trajectory
 
@@ -30,11 +32,14 @@ __all__ = [
     "PlanningError",
     "PosePath",
     "Robot",
+    "State",
     "Status",
     "Trajectory",
     "load_limits",
     "load_path",
     "load_robot",
+    "online",
     "retime",
+    "stop_at",
 ]
 __version__ = "0.1.0"

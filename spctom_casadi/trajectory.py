@@ -37,6 +37,7 @@ from spctom_casadi.atomic import atomic_write
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import KINDS, Limits, limit_ratio
+from spctom_casadi.problem.states import REST_END, REST_START, State
 
 DENSE_PER_INTERVAL = 8  # dense check: intervals split in 8, so 9 samples from start to end
 TOLERANCE = 1e-3  # the certificate's relative tolerance: ratios <= 1.001, joins to 0.1 %
@@ -99,8 +100,9 @@ class Samples:
 
 @dataclass
 class Trajectory:
-    """A rest-to-rest motion along ``dynamics.path``: nodes t, s, sd (N+1) and, per interval,
-    the starting pseudo-acceleration sdd and pseudo-jerk sddd (N each).
+    """A motion along ``dynamics.path`` from ``start`` to ``end`` (:class:`State`; rest at
+    s = 0 to rest at s = 1 by default): nodes t, s, sd (N+1) and, per interval, the starting
+    pseudo-acceleration sdd and pseudo-jerk sddd (N each).
 
     ``sdddd``: None (the pseudo-jerk is constant on each interval and may jump at the nodes),
     or the constant pseudo-snap of each interval (N): the pseudo-jerk is then linear in each
@@ -128,6 +130,8 @@ class Trajectory:
     sdd_jumps: str = "none"
     sdddd: np.ndarray | None = None
     jerk_jumps: bool = False
+    start: State = REST_START
+    end: State = REST_END
 
     def __post_init__(self) -> None:
         self.t, self.s, self.sd = (np.asarray(x, float).ravel() for x in (self.t, self.s, self.sd))
@@ -150,6 +154,51 @@ class Trajectory:
     @property
     def motion_time(self) -> float:
         return float(self.t[-1] - self.t[0])
+
+    def state_at(self, t: float) -> State:
+        """The motion state at time t (a boundary state for a plan from there)."""
+        s, sd, sdd, _ = self.state(t)
+        return State(float(s[0]), max(float(sd[0]), 0.0), float(sdd[0]))
+
+    def after(self, t: float) -> Trajectory:
+        """The same motion from time t on, exactly: the interval around t cut there (its
+        polynomial re-expanded about t: the same piece), times still on this clock, the
+        start state the state at t. A Trajectory of the plain class (not certified)."""
+        i, nodes, (s, sd, sdd, sddd) = self._cut(t)
+        return Trajectory(
+            self.dynamics, self.limits, np.r_[t, self.t[nodes]], np.r_[s, self.s[nodes]],
+            np.r_[sd, self.sd[nodes]], np.r_[sdd, self.sdd[nodes[:-1]]],
+            np.r_[sddd, self.sddd[nodes[:-1]]], self.method, self.status, self.info,
+            sdd_jumps=self.sdd_jumps,
+            sdddd=None if self.sdddd is None else self.sdddd[i:],
+            jerk_jumps=self.jerk_jumps,
+            start=State(float(s), max(float(sd), 0.0), float(sdd)), end=self.end,
+        )  # fmt: skip
+
+    def before(self, t: float) -> Trajectory:
+        """The same motion up to time t, exactly (its end state the state at t)."""
+        i, _, (s, sd, sdd, _) = self._cut(t, ending=True)
+        return Trajectory(
+            self.dynamics, self.limits, np.r_[self.t[: i + 1], t], np.r_[self.s[: i + 1], s],
+            np.r_[self.sd[: i + 1], sd], self.sdd[: i + 1], self.sddd[: i + 1], self.method,
+            self.status, self.info, sdd_jumps=self.sdd_jumps,
+            sdddd=None if self.sdddd is None else self.sdddd[: i + 1],
+            jerk_jumps=self.jerk_jumps, start=self.start,
+            end=State(float(s), max(float(sd), 0.0), float(sdd)),
+        )  # fmt: skip
+
+    def _cut(self, t: float, ending: bool = False):
+        """The interval i holding t (t on its start node, or on its end node if ``ending``),
+        the nodes after t, and the state at t of interval i's own polynomial."""
+        if not self.t[0] < t < self.t[-1]:
+            raise ValueError(
+                f"t = {t:g} s is not inside the motion ({self.t[0]:g} to {self.t[-1]:g} s)"
+            )
+        i = int(np.searchsorted(self.t, t, side="right") - 1)
+        if ending and t == self.t[i]:  # on a node: the part before ends with interval i - 1
+            i -= 1
+        state = self.piece(i, t - self.t[i])
+        return i, np.arange(i + 1, self.t.size), tuple(float(v) for v in state)
 
     def state(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(s, sd, sdd, sddd) at times t, evaluating each interval's polynomial exactly."""
@@ -257,7 +306,7 @@ class Trajectory:
         return self.piece(np.arange(self.t.size - 1), np.diff(self.t))
 
     def motion_defects(self, tolerance: float = TOLERANCE) -> list[str]:
-        """What keeps the pieces from being a rest-to-rest motion along s in [0, 1].
+        """What keeps the pieces from being a motion from :attr:`start` to :attr:`end`.
 
         Checked, each to ``tolerance`` times the quantity's largest magnitude at the nodes
         (1 for s; the limits' own relative tolerance, so that a join error is judged on the
@@ -268,8 +317,9 @@ class Trajectory:
           node's s and sd, its sdd unless sdd may jump there (:attr:`sdd_jumps`), and its
           sddd where the pseudo-jerk is piecewise linear and continuous (``sdddd`` given,
           ``jerk_jumps`` false);
-        - the ends: s = 0, sd = 0 at the first node; s = 1, sd = 0 at the end of the last
-          piece; sdd = 0 at both unless the method jumps there;
+        - the ends: s, sd of the start state at the first node, those of the end state at
+          the end of the last piece (for a stop, ``end.free_s``: s anywhere after the start
+          up to ``end.s``); sdd of the states there too unless the method jumps there;
         - sd >= 0 everywhere (hence s monotone): at the nodes and at each piece's minima of
           sd inside its interval.
         """
@@ -284,7 +334,7 @@ class Trajectory:
         }
         free = _sdd_free_nodes(self.sdd_jumps, self.t.size)
         out = self._join_defects(ends, scale, free, tolerance)
-        out += self._rest_defects(ends[2][-1], scale, free, tolerance)
+        out += self._boundary_defects(ends[2][-1], scale, free, tolerance)
         sd_min = float(np.min(self._sd_minima()))
         if sd_min < -tolerance * scale["sd"]:
             out.append(f"sd < 0 (down to {sd_min:.3g}): s runs backwards")
@@ -309,20 +359,28 @@ class Trajectory:
                 )
         return out
 
-    def _rest_defects(self, sdd_end: float, scale: dict, free, tolerance: float) -> list[str]:
-        """s from 0 to 1, sd = 0 at both ends, sdd = 0 there unless the method jumps."""
+    def _boundary_defects(self, sdd_end: float, scale: dict, free, tolerance: float):
+        """The start state at the first node, the end state at the end (sdd only where the
+        method does not jump; s of a stop anywhere after the start up to end.s)."""
+        a, b = self.start, self.end
+        s_end = min(max(self.s[-1], a.s), b.s) if b.free_s else b.s
         off = {  # (value, where it must be, scale)
-            "s at the start": (self.s[0], 0.0, 1.0),
-            "sd at the start": (self.sd[0], 0.0, scale["sd"]),
-            "s at the end": (self.s[-1], 1.0, 1.0),
-            "sd at the end": (self.sd[-1], 0.0, scale["sd"]),
+            "s at the start": (self.s[0], a.s, 1.0),
+            "sd at the start": (self.sd[0], a.sd, scale["sd"]),
+            "s at the end": (self.s[-1], s_end, 1.0),
+            "sd at the end": (self.sd[-1], b.sd, scale["sd"]),
         }
         if not free[0]:
-            off["sdd at the start"] = (self.sdd[0], 0.0, scale["sdd"])
+            off["sdd at the start"] = (self.sdd[0], a.sdd, scale["sdd"])
         if not free[-1]:
-            off["sdd at the end"] = (sdd_end, 0.0, scale["sdd"])
+            off["sdd at the end"] = (sdd_end, b.sdd, scale["sdd"])
+        where = (
+            "from rest at s = 0 to rest at s = 1"
+            if (a, b) == (REST_START, REST_END)
+            else f"from {a} to {b}"
+        )
         return [
-            f"not from rest at s = 0 to rest at s = 1: {k} is {v:.6g}, not {want:g}"
+            f"not {where}: {k} is {v:.6g}, not {want:.6g}"
             for k, (v, want, unit) in off.items()
             if abs(v - want) > tolerance * unit
         ]
@@ -385,6 +443,8 @@ class Trajectory:
             "intervals": int(self.t.size - 1),
             "sdd_jumps": self.sdd_jumps,
             "pseudo_jerk": self.pseudo_jerk,
+            "start_state": asdict(self.start),
+            "end_state": asdict(self.end),
             **_jsonable(self.info),
         }
 
@@ -425,6 +485,8 @@ class Trajectory:
             sdd_jumps=self.sdd_jumps,
             info=json.dumps(_jsonable(self.info), default=str),
             info_type=_type_name(self.info),
+            start=self.start.as_array(),
+            end=self.end.as_array(),
         )
 
     @classmethod
@@ -455,6 +517,8 @@ class Trajectory:
             sdd_jumps=str(z["sdd_jumps"]) if "sdd_jumps" in z else "none",
             sdddd=z.get("sdddd"),
             jerk_jumps=bool(z.get("jerk_jumps", False)),
+            start=State.from_array(z["start"]) if "start" in z else REST_START,
+            end=State.from_array(z["end"]) if "end" in z else REST_END,
         )
 
     def to_json(self, path) -> None:

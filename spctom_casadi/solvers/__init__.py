@@ -34,6 +34,11 @@ def solve(method: str, dynamics, limits, **options):
     (:attr:`PathDynamics.has_tool_point`).
     """
     _check_options(method, options)
+    if method in ("ftm", "quintic") and {"start", "end"} & set(options):
+        raise ValueError(
+            f"the {method} plans from rest at s = 0 to rest at s = 1: plan between other "
+            "states with method 'ipopt' or 'pctom'"
+        )
     if limits.has_tool_limits and not dynamics.has_tool_point:
         raise ValueError(
             f"tool limits on path {dynamics.path.name!r}: the path has no tool point "

@@ -30,6 +30,13 @@ The price of the two-ended rows is a first-order (O(ds)) conservative error in t
    including its tangent and discontinuity points) stops it, with no explicit search for
    switching points.
 
+Boundary states (``start``, ``end``: s and sd, as toppra's ``sd_start`` and ``sd_end``): the
+grid spans [start.s, end.s], K_N = {end.sd^2} (c_N = end.sd^2) and x_0 = start.sd^2. A start
+above c_0 is too fast to reach the end state within the limits, a forward pass that ends
+below end.sd^2 cannot reach its speed: both are INFEASIBLE, with the bound in the message.
+The pass is still the time-optimal one: the greedy forward pass is the upper boundary of the
+reachable sets, so it reaches end.sd^2 whenever any admissible motion does.
+
 The result (a :class:`Trajectory`, sdd = u_i per step, sddd = 0, t from
 dt_i = 2 ds / (sd_i + sd_{i+1}), the exact step time for constant sdd) carries its
 diagnostics in ``info``, a :class:`PctomInfo`. The independent check against toppra's
@@ -50,6 +57,7 @@ from spctom_casadi.problem import curves
 from spctom_casadi.problem.constraints import Rows, linear_in_x, second_order
 from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.states import REST_END, REST_START, State, check_states
 from spctom_casadi.solvers.certify import (
     MAX_BACKOFFS,
     TOLERANCE,
@@ -133,14 +141,14 @@ def _backward_lines(P, Q, R, lo, hi, ds: float, lines):
     return x_lo, X, alpha, beta
 
 
-def _backward(X, alpha, beta) -> np.ndarray:
-    """c_N = 0 and c_i = min(X_i, min_k(alpha_ik c_{i+1} + beta_ik)), clipped at 0.
+def _backward(X, alpha, beta, x_end: float = 0.0) -> np.ndarray:
+    """c_N = x_end and c_i = min(X_i, min_k(alpha_ik c_{i+1} + beta_ik)), clipped at 0.
 
     A plain Python loop over lists: the recursion is sequential and each step has only 2n
     lines, where numpy's per-call overhead would dominate.
     """
     N = X.size
-    c = [0.0] * (N + 1)
+    c = [0.0] * N + [float(x_end)]
     Xl, al, bl = X.tolist(), alpha.tolist(), beta.tolist()
     for i in range(N - 1, -1, -1):
         ci = c[i + 1]
@@ -148,15 +156,16 @@ def _backward(X, alpha, beta) -> np.ndarray:
     return np.array(c)
 
 
-def _forward(k, l0, h0, c, ds: float):
-    """x_0 = 0, u_i = the largest admissible u keeping x_{i+1} <= c_{i+1}; returns (x, u, gap).
+def _forward(k, l0, h0, c, ds: float, x_start: float = 0.0):
+    """x_0 = x_start, u_i = the largest admissible u keeping x_{i+1} <= c_{i+1}; returns
+    (x, u, gap).
 
     gap: the worst excess of the lower bound on u over the chosen u (> 0 only by round-off,
     as x_i lies in K_i), computed for all steps at once after the sequential pass, which
     needs the upper bounds only. Lists for speed, as in :func:`_backward`.
     """
     N = k.shape[0]
-    x = [0.0] * (N + 1)
+    x = [float(x_start)] + [0.0] * N
     kl, hl, cl = k.tolist(), h0.tolist(), c.tolist()
     w = 2 * ds
     for i in range(N):
@@ -213,8 +222,13 @@ def solve_pctom(
     tolerance: float = TOLERANCE,
     max_backoffs: int = MAX_BACKOFFS,
     max_time: float | None = None,
+    start: State = REST_START,
+    end: State = REST_END,
 ) -> Trajectory:
-    """Time-optimal rest-to-rest motion under the torque limits only (jerk limits ignored).
+    """Time-optimal motion under the torque limits only (jerk limits ignored), from rest at
+    s = 0 to rest at s = 1, or from ``start`` to ``end`` (their s and sd: the bang-bang sdd
+    jumps at the nodes, so a state's sdd is not followed; as toppra's ``sd_start``,
+    ``sd_end``). The grid then spans [start.s, end.s].
 
     ``intervals`` of a uniform s grid. If the dense check finds a ratio above 1 + ``tolerance``
     between the nodes (coarse grids: r - 1 is O(ds^2)), the plan is redone with the ranges
@@ -222,18 +236,22 @@ def solve_pctom(
     ``max_backoffs`` times; ``info.margin`` is the margin used. ``max_time``: a bound on the
     motion time (PlanningError INFEASIBLE above it). Returns a certified :class:`Trajectory`
     (method "pctom"); raises PlanningError (Status.INFEASIBLE) when gravity alone breaks a
-    limit or the VLC vanishes inside the path, (Status.LIMITS_VIOLATED) when the back-offs do
-    not suffice.
+    limit or the VLC vanishes inside the path, or no motion within the limits joins the two
+    states (a start too fast to stop in time, an end speed out of reach),
+    (Status.LIMITS_VIOLATED) when the back-offs do not suffice.
     """
     t0 = time.perf_counter()
     limits = limits.without_rates()
     limits.check_robot(dynamics.n)
     if int(intervals) != intervals or intervals < 2:
         raise ValueError(f"intervals must be an integer of at least 2, got {intervals}")
-    co = dynamics.evaluate(np.linspace(0.0, 1.0, int(intervals) + 1))
+    check_states(start, end)
+    if end.free_s:
+        raise ValueError("the PCTOM plans to a given end s: plan a stop with method 'ipopt'")
+    co = dynamics.evaluate(np.linspace(start.s, end.s, int(intervals) + 1))
 
     def plan(margin: float) -> Trajectory:
-        traj = plan_pctom(dynamics, co, limits, margin)
+        traj = plan_pctom(dynamics, co, limits, margin, start, end)
         traj.info.solve_seconds = time.perf_counter() - t0
         return traj
 
@@ -244,12 +262,18 @@ def solve_pctom(
 
 
 def plan_pctom(
-    dynamics: PathDynamics, co: Coefficients, limits: Limits, margin: float = 0.0
+    dynamics: PathDynamics,
+    co: Coefficients,
+    limits: Limits,
+    margin: float = 0.0,
+    start: State = REST_START,
+    end: State = REST_END,
 ) -> Trajectory:
-    """One backward/forward pass on the grid co.s with every range shrunk about its midpoint
-    to ``1 - margin`` of itself; not certified (:func:`solve_pctom` certifies it)."""
+    """One backward/forward pass on the grid co.s (uniform, from start.s to end.s) with every
+    range shrunk about its midpoint to ``1 - margin`` of itself, from x = start.sd^2 to
+    x = end.sd^2; not certified (:func:`solve_pctom` certifies it)."""
     s, n_grid = co.s, co.s.size - 1
-    ds = 1.0 / n_grid
+    ds = (s[-1] - s[0]) / n_grid
     rows = second_order(co, limits)
     mid, half = (rows.hi + rows.lo) / 2, (1 - margin) * (rows.hi - rows.lo) / 2
     rows.lo, rows.hi = mid - half, mid + half
@@ -261,8 +285,10 @@ def plan_pctom(
     _, X, alpha, beta = _backward_lines(P, Q, R, lo2, hi2, ds, lines)
     bounding = _bounding_u(*lines)
     lines = tuple(v[:, bounding] for v in lines)
-    c = _backward(X, alpha[:, bounding], beta[:, bounding])
-    x, u, gap = _forward(*lines, c, ds)
+    c = _backward(X, alpha[:, bounding], beta[:, bounding], end.sd**2)
+    _check_start(start, c[0])
+    x, u, gap = _forward(*lines, c, ds, start.sd**2)
+    _check_end(end, x[-1])
     sd = np.sqrt(x)
     _check_vlc(s, vlc, sd)
     t = np.concatenate([[0.0], np.cumsum(2 * ds / (sd[:-1] + sd[1:]))])
@@ -276,8 +302,81 @@ def plan_pctom(
         end_slopes_at_grid=_secants(u[0], u[-1], ds),
     )
     return PctomTrajectory(
-        dynamics, limits, t, s, sd, u, np.zeros(n_grid), METHOD, info=info, sdd_jumps="nodes"
-    )
+        dynamics, limits, t, s, sd, u, np.zeros(n_grid), METHOD, info=info, sdd_jumps="nodes",
+        start=start, end=end,
+    )  # fmt: skip
+
+
+# x = sd^2 of a boundary state against the pass's own: equal up to the round-off of the
+# recursions (the clipping at c keeps the forward pass's x at c_N exactly when it reaches it)
+STATE_RTOL = 1e-9
+
+
+def _check_start(start: State, c0: float) -> None:
+    """INFEASIBLE when the start moves faster than any motion that can still reach the end
+    state within the limits (the controllable set's upper end c_0)."""
+    if start.sd**2 > c0 * (1 + STATE_RTOL) + 1e-300:
+        raise PlanningError(
+            Status.INFEASIBLE,
+            f"{METHOD}: the start state {start} is too fast: no motion within the limits "
+            f"from it reaches the end state (sd at s = {start.s:.6g} must be at most "
+            f"{np.sqrt(c0):.6g}, the fastest from which the end is still reached)",
+            {"sd_max": float(np.sqrt(c0))},
+        )
+
+
+def _check_end(end: State, x_end: float) -> None:
+    """INFEASIBLE when the fastest motion arrives slower than the end state's sd."""
+    if abs(x_end - end.sd**2) > STATE_RTOL * max(end.sd**2, 1e-300):
+        raise PlanningError(
+            Status.INFEASIBLE,
+            f"{METHOD}: the end state {end} is out of reach: the fastest motion within the "
+            f"limits arrives at sd = {np.sqrt(x_end):.6g}",
+            {"sd_reached": float(np.sqrt(x_end))},
+        )
+
+
+STOP_RTOL = 1e-4  # the stopping distance's bisection: relative to the distance itself
+
+
+def pctom_stop(
+    dynamics: PathDynamics,
+    limits: Limits,
+    start: State,
+    s_max: float = 1.0,
+    *,
+    intervals: int = 400,
+    **options,
+) -> Trajectory:
+    """The fastest stop from ``start`` under the torque (velocity, acceleration) limits: the
+    PCTOM from ``start`` to rest at the nearest s_stop <= ``s_max`` where rest can be reached,
+    found by bisection on s_stop (the time-optimal stop is the deepest deceleration, so it
+    ends at the nearest such s). Certified as :func:`solve_pctom`; INFEASIBLE when no stop
+    fits before ``s_max`` (the message gives the start's speed limit there)."""
+    check_states(start, State(s_max))
+    if start.sd == 0.0:
+        raise ValueError(f"the start state {start} is at rest already: nothing to stop")
+
+    def stops(s_stop: float) -> bool:
+        co = dynamics.evaluate(np.linspace(start.s, s_stop, intervals + 1))
+        try:
+            plan_pctom(dynamics, co, limits.without_rates(), 0.0, start, State(s_stop))
+        except PlanningError as err:
+            if err.status != Status.INFEASIBLE:
+                raise
+            return False
+        return True
+
+    if not stops(s_max):
+        return solve_pctom(  # raises INFEASIBLE with the start's bound, as any PCTOM does
+            dynamics, limits, intervals=intervals, start=start, end=State(s_max), **options
+        )
+    lo, hi = start.s, s_max
+    while hi - lo > STOP_RTOL * (hi - start.s):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if stops(mid) else (mid, hi)
+    end = State(hi)
+    return solve_pctom(dynamics, limits, intervals=intervals, start=start, end=end, **options)
 
 
 class PctomTrajectory(Trajectory):

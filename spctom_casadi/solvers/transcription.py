@@ -78,6 +78,7 @@ from spctom_casadi.problem.constraints import (
 )
 from spctom_casadi.problem.dynamics import Coefficients, PathDynamics
 from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.states import REST_END, REST_START, State, check_states
 from spctom_casadi.solvers import compiled, intervals, nlp_derivatives
 from spctom_casadi.solvers.certify import (
     DENSE_PER_INTERVAL,
@@ -553,15 +554,18 @@ class Transcription:
         self._multipliers = (sol["lam_x"], sol["lam_g"])
         return sol
 
-    def _bounds(self, t_max: float):
+    def _bounds(self, t_max: float, start: State = REST_START, end: State = REST_END):
         N, lay, nx = self.N, self.layout, self.layout.nx
         lbx, ubx = np.full(lay.size, -np.inf), np.full(lay.size, np.inf)
         lbx[:N], ubx[:N] = 1e-3 / N, t_max / N
         X_lb = np.tile([0.0, 0.0] + [-np.inf] * (nx - 2), (N + 1, 1))
         X_ub = np.tile([1.0] + [np.inf] * (nx - 1), (N + 1, 1))
-        # rest to rest: s, sd, sdd fixed at both ends; the pseudo-jerk there is free
-        X_lb[0, :3] = X_ub[0, :3] = [0, 0, 0]
-        X_lb[-1, :3] = X_ub[-1, :3] = [1, 0, 0]
+        # the boundary states: s, sd, sdd fixed at both ends (a stop's s free up to end.s);
+        # the pseudo-jerk there is free
+        X_lb[0, :3] = X_ub[0, :3] = [start.s, start.sd, start.sdd]
+        X_lb[-1, :3] = X_ub[-1, :3] = [end.s, end.sd, end.sdd]
+        if end.free_s:
+            X_lb[-1, 0] = start.s
         if self.control == "jump":  # the last node's jerk: in no row (the last start's is)
             X_lb[-1, 3] = X_ub[-1, 3] = 0.0
         states = slice(N, N + nx * (N + 1))
@@ -589,8 +593,12 @@ class Transcription:
         tolerance: float = TOLERANCE,
         max_backoffs: int = MAX_BACKOFFS,
         max_time: float | None = None,
+        start: State = REST_START,
+        end: State = REST_END,
     ) -> Trajectory:
-        """Minimum-time motion within ``limits`` from the initial guess ``guess``, certified
+        """Minimum-time motion within ``limits`` from ``start`` to ``end`` (rest to rest by
+        default; the states are bounds of the first and last node, so the NLP is the same
+        for every state) from the initial guess ``guess``, certified
         (:func:`~spctom_casadi.solvers.certify.certify_with_backoff`: a back-off re-solve
         starts warm from the last solution).
 
@@ -601,6 +609,7 @@ class Transcription:
         PlanningError.
         """
         _check_limits(limits, self.n)
+        check_states(start, end)
         if _kinds(limits) != self.kinds:
             raise ValueError(
                 f"this NLP has rows for {self.kinds}, the limits have "
@@ -610,7 +619,7 @@ class Transcription:
         t_guess = float(np.sum(w0[: self.N]))
         if max_time is not None:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
-        lbx, ubx, lbg, ubg = self._bounds(t_max=max_time or 100 * t_guess)
+        lbx, ubx, lbg, ubg = self._bounds(max_time or 100 * t_guess, start, end)
         iterations, functions, warm = 0, 0.0, guess is None
         # the intervals' own margins, kept over uniform back-offs. A warm re-plan with the
         # same limits starts from the last solve's (its solution rides them: 1 iteration);
@@ -632,7 +641,7 @@ class Transcription:
                 status = FAIL_STATUS.get(stats["return_status"], Status.NOT_CONVERGED)
                 raise PlanningError(status, f"Ipopt: {stats['return_status']}", info)
             w0 = np.asarray(sol["x"]).ravel()  # a back-off re-solve starts from here
-            return self.trajectory(w0, limits, info)
+            return self.trajectory(w0, limits, info, start, end)
 
         def plan(margin: float) -> Trajectory:
             """Solved, then backed off locally: the intervals whose dense resampling breaks
@@ -686,7 +695,14 @@ class Transcription:
         X = np.vstack([s, sd, sdd, sddd][: self.layout.nx])
         return self.layout.join(T, X, np.diff(X[-1]) / (T / self.N))
 
-    def trajectory(self, w: np.ndarray, limits: Limits, info: IpoptInfo) -> Trajectory:
+    def trajectory(
+        self,
+        w: np.ndarray,
+        limits: Limits,
+        info: IpoptInfo,
+        start: State = REST_START,
+        end: State = REST_END,
+    ) -> Trajectory:
         H, X, U = (np.asarray(v) for v in self.layout.split(ca.DM(w)))
         t = np.r_[0.0, np.cumsum(H.ravel())]
         linear = self.control != "constant"
@@ -703,6 +719,8 @@ class Transcription:
             info=info,
             sdddd=U.ravel() if linear else None,
             jerk_jumps=self.control == "jump",
+            start=start,
+            end=end,
         )
 
 
@@ -747,11 +765,25 @@ def _default_template(n: int) -> Limits:
     return Limits(-one, one, -one, one, name="template")
 
 
-def initial_guess(dynamics: PathDynamics, limits: Limits, guess) -> Trajectory:
+def initial_guess(
+    dynamics: PathDynamics,
+    limits: Limits,
+    guess,
+    start: State = REST_START,
+    end: State = REST_END,
+) -> Trajectory:
     """A Trajectory to start from: 'quintic' (stretched into the limits), 'pctom', or any
-    Trajectory (e.g. an FTM result or an earlier solve)."""
+    Trajectory (e.g. an FTM result or an earlier solve). Between other states than rest at
+    s = 0 and 1 the quintic is replaced by the PCTOM between the states (a stop: the PCTOM's
+    fastest stop, :func:`~spctom_casadi.solvers.pctom.pctom_stop`)."""
     if isinstance(guess, Trajectory):
         return guess
+    if (start, end) != (REST_START, REST_END) and guess in ("quintic", "pctom"):
+        from spctom_casadi.solvers.pctom import pctom_stop, solve_pctom
+
+        if end.free_s:
+            return pctom_stop(dynamics, limits.without_rates(), start, end.s)
+        return solve_pctom(dynamics, limits.without_rates(), start=start, end=end)
     if guess == "quintic":
         from spctom_casadi.solvers.quintic import stretch_to_limits
 
@@ -777,6 +809,8 @@ def solve_ipopt(
     guess="quintic",
     refine_tol: float | None = None,
     max_intervals: int = 3200,
+    start: State = REST_START,
+    end: State = REST_END,
     **options,
 ) -> Trajectory:
     """Time-optimal SPCTOM by direct transcription, certified; with ``refine_tol``, the grid
@@ -784,14 +818,17 @@ def solve_ipopt(
     ``refine_tol`` relatively. ``tolerance``, ``max_backoffs``, ``max_time`` go to
     :meth:`Transcription.solve`, ``options`` to :class:`Transcription` (e.g. ``control=
     "constant"`` for the design card's piecewise-constant pseudo-jerk). ``info.mesh`` lists
-    (N, T) of every solve."""
+    (N, T) of every solve. ``start``, ``end``: the boundary states (:mod:`.states`; rest at
+    s = 0 and 1 by default; :func:`~spctom_casadi.problem.states.stop_at` for a stop)."""
     _check_limits(limits, dynamics.n)
-    start = initial_guess(dynamics, limits, guess)
+    check_states(start, end)
+    first = initial_guess(dynamics, limits, guess, start, end)
     mesh, N = [], intervals
     solve_options = {"tolerance": tolerance, "max_backoffs": max_backoffs, "max_time": max_time}
+    solve_options |= {"start": start, "end": end}
     while True:
         tr = Transcription(dynamics, N, limits=limits, **options)
-        traj = tr.solve(limits, start, progress=progress, **solve_options)
+        traj = tr.solve(limits, first, progress=progress, **solve_options)
         mesh.append((N, traj.motion_time))
         if progress:
             progress(f"ipopt N={N}: T = {traj.motion_time:.5f} s")
@@ -799,6 +836,6 @@ def solve_ipopt(
             len(mesh) > 1 and abs(mesh[-1][1] - mesh[-2][1]) <= refine_tol * mesh[-1][1]
         )
         if done or max_intervals < 2 * N:
-            traj.info.mesh, traj.info.guess = mesh, getattr(start, "method", str(guess))
+            traj.info.mesh, traj.info.guess = mesh, getattr(first, "method", str(guess))
             return traj
-        start, N = traj, 2 * N
+        first, N = traj, 2 * N

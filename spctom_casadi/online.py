@@ -1,0 +1,162 @@
+"""On-line use along the path: re-plan a motion being executed, stop on the path, and join
+the pieces into one certified motion.
+
+A plan being executed is cut at the join time t_j = t + ``latency`` (the state the robot will
+be in when the new plan takes over: :meth:`Trajectory.before` and :meth:`Trajectory.after`
+cut exactly, on the interval's own polynomial). The new plan starts from that
+:class:`~spctom_casadi.problem.states.State` (s, sd, sdd), so q, qd and qdd are continuous
+across the join (2.23-2.24) and the torque (2.42) with them; the pseudo-jerk, and with it the
+torque rate, may jump there, within its limits on both sides.
+
+Decisions:
+
+- The spliced motion is a :class:`SplicedTrajectory`: one Trajectory whose nodes are the old
+  plan's up to t_j and the new plan's after; its certificate is each part's dense check
+  against the part's own limits (a re-plan may change them: a payload picked up, a speed
+  override) plus the motion check of the whole, which asks s, sd and sdd to join at every
+  node, the join included.
+- A new plan's default grid halves the old plan's time step: twice the remaining share of
+  its intervals (at least :data:`MIN_INTERVALS`). On the old step itself a re-plan at a node
+  reproduces the rest of the plan (the principle of optimality on the same grid: 1e-8
+  measured), but from a state inside an interval the shifted grid measured up to 20 % slower
+  on the elbow (2.917 against 2.452 s from t = 0.5 s, N = 100), a discretization artifact
+  that the halved step removes (2.4489 s; the plan's own grid error is 1e-3).
+- A time-optimal plan rides its limits, so from its state a tighter limit is often out of
+  reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
+  tried): refused with the state, the limits and the solver's status.
+- The old plan's rest (from t_j) is the new plan's initial guess for Ipopt.
+- A start state that breaks the new limits, or that no motion within them can bring to the
+  end state, is refused by the solver with its status (INFEASIBLE for the PCTOM's bound,
+  Ipopt's infeasibility otherwise): never planned over a limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from spctom_casadi import solvers
+from spctom_casadi.errors import PlanningError
+from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.states import State, stop_at
+from spctom_casadi.trajectory import TOLERANCE, Check, Trajectory
+
+MIN_INTERVALS = 20
+
+
+def replan(
+    plan: Trajectory,
+    t: float,
+    limits: Limits | None = None,
+    *,
+    latency: float = 0.0,
+    end: State | None = None,
+    method: str = "ipopt",
+    **options,
+) -> SplicedTrajectory:
+    """``plan`` up to t + ``latency``, then a new plan from its state there to ``end``
+    (default: the plan's own end) within ``limits`` (default: the plan's), certified as one
+    motion. ``options`` go to :func:`spctom_casadi.solvers.solve`."""
+    t_join = _join_time(plan, t, latency)
+    head, rest = plan.before(t_join), plan.after(t_join)
+    limits = plan.limits if limits is None else limits
+    options.setdefault("intervals", _remaining_intervals(plan, t_join))
+    if method == "ipopt":
+        options.setdefault("guess", rest)
+    try:
+        new = solvers.solve(
+            method, plan.dynamics, limits, start=head.end, end=end or plan.end, **options
+        )
+    except PlanningError as err:
+        raise PlanningError(
+            err.status,
+            f"no plan from the state at t = {t_join:.6g} s {head.end} to {end or plan.end} "
+            f"within limits {limits.name!r}: {err}",
+            err.info,
+        ) from err
+    return splice(head, new)
+
+
+def stop(plan: Trajectory, t: float, *, latency: float = 0.0, s_max: float = 1.0, **options):
+    """The fastest stop on the path from ``plan``'s state at t + ``latency`` (at rest by
+    ``s_max``, within the plan's limits unless ``limits`` is given), spliced to the plan."""
+    return replan(plan, t, latency=latency, end=stop_at(s_max), **options)
+
+
+def splice(head: Trajectory, tail: Trajectory) -> SplicedTrajectory:
+    """One motion: ``head``, then ``tail`` moved in time to start where ``head`` ends.
+    Certified (:meth:`Trajectory.certified` raises PlanningError when a part breaks its
+    limits or the two do not join in s, sd and sdd)."""
+    if tail.dynamics is not head.dynamics:
+        raise ValueError("splice joins two motions along one path (the same PathDynamics)")
+    shifted = replace(tail, t=tail.t - tail.t[0] + head.t[-1], check_result=None)
+    return SplicedTrajectory.of([*_parts(head), shifted]).certified()
+
+
+def _parts(traj: Trajectory) -> list[Trajectory]:
+    return list(traj.parts) if isinstance(traj, SplicedTrajectory) else [traj]
+
+
+class SplicedTrajectory(Trajectory):
+    """Motions along one path joined end to start (:func:`splice`); ``parts`` keep their own
+    limits and methods, the nodes are theirs in turn."""
+
+    parts: tuple[Trajectory, ...] = ()
+
+    @classmethod
+    def of(cls, parts: list[Trajectory]) -> SplicedTrajectory:
+        first, last = parts[0], parts[-1]
+        snaps = [p.snap for p in parts] if any(p.sdddd is not None for p in parts) else None
+        traj = cls(
+            last.dynamics,
+            last.limits,
+            np.concatenate([parts[0].t[:1], *(p.t[1:] for p in parts)]),
+            np.concatenate([parts[0].s[:1], *(p.s[1:] for p in parts)]),
+            np.concatenate([parts[0].sd[:1], *(p.sd[1:] for p in parts)]),
+            np.concatenate([p.sdd for p in parts]),
+            np.concatenate([p.sddd for p in parts]),
+            "+".join(dict.fromkeys(p.method for p in parts)),
+            last.status,
+            last.info,
+            sdd_jumps="none" if all(p.sdd_jumps == "none" for p in parts) else "nodes",
+            sdddd=None if snaps is None else np.concatenate(snaps),
+            jerk_jumps=True,  # the pseudo-jerk may jump at a join (the torque rate, bounded)
+            start=first.start,
+            end=last.end,
+        )
+        traj.parts = tuple(parts)
+        traj.joins = np.array([p.t[0] for p in parts[1:]])
+        return traj
+
+    def check(self, per_interval: int | None = None, tolerance: float = TOLERANCE) -> Check:
+        """Each part's dense check against its own limits, and the motion check of the
+        whole (the joins): the worst ratio of each kind over the parts."""
+        extra = {} if per_interval is None else {"per_interval": per_interval}
+        checks = [p.check(tolerance=tolerance, **extra) for p in self.parts]
+        ratios, t_worst = {}, {}
+        for c in checks:
+            for kind, r in c.ratios.items():
+                if not r <= ratios.get(kind, -np.inf):
+                    ratios[kind], t_worst[kind] = r, c.t_worst[kind]
+        defects = self.motion_defects(tolerance) + [d for c in checks for d in c.defects]
+        samples = sum(c.samples for c in checks)
+        self.check_result = Check(ratios, t_worst, samples, tolerance, defects)
+        return self.check_result
+
+
+def _join_time(plan: Trajectory, t: float, latency: float) -> float:
+    if not (np.isfinite(latency) and latency >= 0):
+        raise ValueError(f"latency must be >= 0 s, got {latency!r}")
+    t_join = float(t) + latency
+    if not plan.t[0] < t_join < plan.t[-1]:
+        raise ValueError(
+            f"t + latency = {t_join:g} s is not inside the plan ({plan.t[0]:g} to "
+            f"{plan.t[-1]:g} s): nothing left to re-plan"
+        )
+    return t_join
+
+
+def _remaining_intervals(plan: Trajectory, t_join: float) -> int:
+    left = int(np.count_nonzero(plan.t > t_join + 1e-12 * plan.motion_time))
+    return max(MIN_INTERVALS, 2 * left)

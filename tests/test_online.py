@@ -1,0 +1,182 @@
+"""On-line use along the path: boundary states, re-plan, stop and splice
+(spctom_casadi.online, spctom_casadi.problem.states).
+
+Independent references: the principle of optimality (the rest of a time-optimal plan is the
+time-optimal plan from its state, on the same grid), the closed-form jerk-limited stop of a
+point moving along a line, and the continuity of q, qd, qdd computed from both sides of a
+join by the path's own derivatives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spctom_casadi import load_limits, load_path, load_robot, online, solvers
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.states import State, stop_at
+from spctom_casadi.retime import kinematic_limits, kinematic_robot
+
+
+@pytest.fixture(scope="module")
+def elbow():
+    dyn = PathDynamics(load_robot("elbow"), load_path("parabolic"))
+    return dyn, load_limits("elbow", "medium")
+
+
+@pytest.fixture(scope="module")
+def ipopt_plan(elbow):
+    return solvers.solve("ipopt", *elbow, intervals=100)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"s": 1.5}, "lie in \\[0, 1\\]"),
+        ({"s": 0.5, "sd": -0.1}, "sd must be >= 0"),
+        ({"s": 0.5, "sdd": float("nan")}, "finite"),
+        ({"s": "0.5"}, "must be a number"),
+    ],
+)
+def test_a_state_is_checked(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        State(**kwargs)
+
+
+def test_states_must_run_forward(elbow):
+    with pytest.raises(ValueError, match="must lie after the start"):
+        solvers.solve("pctom", *elbow, start=State(0.6), end=State(0.4))
+    with pytest.raises(ValueError, match="rest at s = 0 to rest at s = 1"):
+        solvers.solve("quintic", *elbow, start=State(0.2))
+
+
+@pytest.mark.parametrize("k", [300, 700])
+def test_the_pctom_from_a_state_of_its_plan_is_the_rest_of_it(elbow, k):
+    """The principle of optimality on the same grid: from the plan's node k (s_k, sd_k), the
+    PCTOM over the remaining N - k intervals is the plan's own rest, to round-off (the
+    nodes s_k..1 are the same up to 1e-16; 1e-9 leaves room for the recursions)."""
+    plan = solvers.solve("pctom", *elbow, intervals=1000)
+    rest = solvers.solve("pctom", *elbow, intervals=1000 - k, start=State(plan.s[k], plan.sd[k]))
+    assert rest.motion_time == pytest.approx(plan.t[-1] - plan.t[k], rel=1e-9)
+    np.testing.assert_allclose(rest.sd, plan.sd[k:], rtol=1e-8, atol=1e-12)
+
+
+def test_the_pctom_refuses_a_start_too_fast_to_stop(elbow):
+    """The refusal names the fastest sd from which the end is still reached; just below it
+    the plan exists (and is certified), just above it is refused."""
+    with pytest.raises(PlanningError, match="too fast") as err:
+        solvers.solve("pctom", *elbow, start=State(0.5, 5.0))
+    assert err.value.status == Status.INFEASIBLE
+    bound = err.value.info["sd_max"]
+    solvers.solve("pctom", *elbow, start=State(0.5, 0.98 * bound))  # certified, or raises
+    with pytest.raises(PlanningError, match="too fast"):
+        solvers.solve("pctom", *elbow, start=State(0.5, 1.02 * bound))
+
+
+def test_the_pctom_reaches_a_moving_end_state(elbow):
+    traj = solvers.solve("pctom", *elbow, end=State(0.6, 0.5))
+    assert traj.s[-1] == pytest.approx(0.6) and traj.sd[-1] == pytest.approx(0.5, rel=1e-9)
+    with pytest.raises(PlanningError, match="out of reach"):
+        solvers.solve("pctom", *elbow, end=State(0.05, 3.0))
+
+
+def test_a_replan_with_unchanged_limits_reproduces_the_rest(elbow, ipopt_plan):
+    """At a node, on the same time step (the re-plan's default grid): the issue's 1e-4; the
+    principle of optimality gives far less (1e-8 measured: Ipopt's own tolerance)."""
+    replanned = online.replan(ipopt_plan, ipopt_plan.t[40], intervals=60)
+    assert replanned.motion_time == pytest.approx(ipopt_plan.motion_time, rel=1e-4)
+    assert replanned.check_result.within_limits and not replanned.check_result.defects
+
+
+def _join_values(traj, t):
+    """q, qd, qdd at t from the piece that ends there and from the one that starts there."""
+    values = []
+    for part in (traj.before(t), traj.after(t)):
+        at = part.t[-1] if part.t[-1] == t else part.t[0]
+        smp = part.sample([at])
+        values.append(np.concatenate([smp.q, smp.qd, smp.qdd], axis=None))
+    return values
+
+
+def test_a_splice_is_continuous_and_certified(elbow, ipopt_plan):
+    """Re-planned at 0.5 s + 20 ms latency with torque-rate limits 20 % higher: q, qd, qdd
+    continuous at the join to 1e-9 (the path's derivatives at one s, times one state);
+    every limit within the certificate's tolerance on both sides, each on its own limits."""
+    dyn, limits = elbow
+    softer = limits.scale_jerk(1.2)
+    spliced = online.replan(ipopt_plan, 0.5, softer, latency=0.02)
+    t_join = float(spliced.joins[0])
+    assert t_join == pytest.approx(0.52)
+    left, right = _join_values(spliced, t_join)
+    np.testing.assert_allclose(left, right, rtol=0, atol=1e-9 * max(1.0, np.abs(left).max()))
+    head, new = spliced.parts
+    assert head.limits is limits and new.limits is softer
+    assert head.check().within_limits and new.check().within_limits
+    assert spliced.check_result.within_limits and not spliced.check_result.defects
+
+
+def test_a_tighter_limit_out_of_reach_is_refused(elbow, ipopt_plan):
+    """The plan rides its torque-rate limits near its end: from its state there, 10 % less
+    is out of reach: refused naming the state and the limits, never planned over them."""
+    _, limits = elbow
+    with pytest.raises(PlanningError, match=r"no plan from the state at t = 2\.2 s") as err:
+        online.replan(ipopt_plan, 2.2, limits.scale_jerk(0.9))
+    assert err.value.status in (Status.INFEASIBLE, Status.NOT_CONVERGED)
+
+
+def test_a_splice_without_the_sdd_match_is_refused(elbow, ipopt_plan):
+    """The weakening: a new plan from the join's s and sd but sdd = 0 (a velocity-only
+    join) makes qdd, and the torque, jump: the certificate says sdd does not join."""
+    dyn, limits = elbow
+    head = ipopt_plan.before(0.8)
+    wrong = State(head.end.s, head.end.sd, 0.0)
+    new = solvers.solve("ipopt", dyn, limits, start=wrong, intervals=60)
+    with pytest.raises(PlanningError, match="do not join.*sdd"):
+        online.splice(head, new)
+
+
+def test_the_certificate_checks_the_declared_states(ipopt_plan):
+    """The weakening of the boundary check: a rest-to-rest plan declared to start at
+    s = 0.1, or to end moving, is no such motion."""
+    from dataclasses import replace
+
+    assert not ipopt_plan.motion_defects()
+    assert "s at the start" in " ".join(replace(ipopt_plan, start=State(0.1)).motion_defects())
+    moving = replace(ipopt_plan, end=State(1.0, 0.3))
+    assert "sd at the end" in " ".join(moving.motion_defects())
+
+
+def test_the_stop_of_a_point_on_a_line_is_the_closed_form():
+    """Identity dynamics (plain retiming) on a straight joint line q = (2, 1) s, moving at
+    0.9 rad/s on joint 1: the time-optimal jerk-limited stop ramps the deceleration to
+    a at rate j, holds it, ramps back: T = v0 / a + a / j when v0 >= a^2 / j, distance
+    v0 T / 2 (its velocity is point-symmetric about T / 2). N = 200: the grid's error on T
+    is ~1e-5 (measured 6e-6), the tolerance 1e-4."""
+    path = waypoint_path("line", [[0.0, 0.0], [2.0, 1.0]])
+    dyn = PathDynamics(kinematic_robot(2), path)
+    v0, a, j = 0.9, 2.0, 10.0
+    limits = kinematic_limits(2, velocity=1.0, acceleration=a, jerk=j)
+    start = State(0.1, v0 / 2.0, 0.0)
+    traj = solvers.solve("ipopt", dyn, limits, start=start, end=stop_at(), intervals=200)
+    T = v0 / a + a / j
+    assert traj.motion_time == pytest.approx(T, rel=1e-4)
+    assert 2.0 * (traj.s[-1] - start.s) == pytest.approx(v0 * T / 2, rel=1e-4)
+    assert traj.sd[-1] == 0.0 or traj.sd[-1] < 1e-9
+
+
+def test_a_stop_too_late_for_the_path_is_refused():
+    """The same point at 0.9 rad/s needs 0.29 rad to stop: from 0.1 rad before the end of the
+    line it cannot stop on it."""
+    path = waypoint_path("line", [[0.0, 0.0], [2.0, 1.0]])
+    dyn = PathDynamics(kinematic_robot(2), path)
+    limits = kinematic_limits(2, velocity=1.0, acceleration=2.0, jerk=10.0)
+    with pytest.raises(PlanningError) as err:
+        solvers.solve("ipopt", dyn, limits, start=State(0.95, 0.45), end=stop_at())
+    assert err.value.status in (Status.INFEASIBLE, Status.NOT_CONVERGED)
+
+
+def test_a_stop_spliced_to_a_plan(elbow, ipopt_plan):
+    stopped = online.stop(ipopt_plan, 1.0, latency=0.02, intervals=60)
+    assert stopped.sd[-1] == 0.0 and stopped.s[-1] < 1.0
+    assert stopped.check_result.within_limits and not stopped.check_result.defects
