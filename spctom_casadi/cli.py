@@ -212,7 +212,8 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
 
 def solver_options(method: str, args) -> dict:
     """The solver keywords the command-line flags give (shared with batch jobs)."""
-    return {
+    states = {k: getattr(args, k, None) for k in ("start", "end", "stop_by")}
+    return {k: v for k, v in states.items() if v is not None} | {
         "pctom": {"intervals": 1000 if args.grid is None else args.grid, "progress": _progress},
         "ipopt": {
             "intervals": args.intervals,
@@ -449,6 +450,34 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", type=GRID, help="PCTOM s-grid intervals (default 1000)")
 
 
+def _state_values(text: str) -> list[float]:
+    """'S,SD[,SDD]': a boundary state's s, sd and sdd (docs/online.md)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if not 1 <= len(values) <= 3:
+        raise argparse.ArgumentTypeError(f"expected S,SD[,SDD] (e.g. 0.3,0.4,0), got {text!r}")
+    return values
+
+
+def _add_states(p: argparse.ArgumentParser) -> None:
+    for name, default in (("start", "rest at s = 0"), ("end", "rest at s = 1")):
+        p.add_argument(
+            f"--{name}",
+            type=_state_values,
+            metavar="S,SD[,SDD]",
+            help=f"the {name} state: s, sd [1/s], sdd [1/s^2] (default {default}; "
+            "ipopt and pctom; docs/online.md)",
+        )
+    p.add_argument(
+        "--stop-by",
+        type=float,
+        metavar="S",
+        help="end with the soonest stop at rest, anywhere up to s = S (ipopt)",
+    )
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="spctom", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -505,6 +534,7 @@ def parser() -> argparse.ArgumentParser:
     )
     _add_problem(p)
     _add_solver_options(p)
+    _add_states(p)
     p.add_argument("--json", help="write the JSON report")
     p.add_argument("--csv", help="write the trajectory (t, s, ..., torques, rates) to CSV")
     p.add_argument("--rate", type=RATE, help="CSV sample rate [Hz], e.g. 200 for a controller")

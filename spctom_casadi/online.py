@@ -15,12 +15,13 @@ Decisions:
   against the part's own limits (a re-plan may change them: a payload picked up, a speed
   override) plus the motion check of the whole, which asks s, sd and sdd to join at every
   node, the join included.
-- A new plan's default grid halves the old plan's time step: twice the remaining share of
-  its intervals (at least :data:`MIN_INTERVALS`). On the old step itself a re-plan at a node
-  reproduces the rest of the plan (the principle of optimality on the same grid: 1e-8
-  measured), but from a state inside an interval the shifted grid measured up to 20 % slower
-  on the elbow (2.917 against 2.452 s from t = 0.5 s, N = 100), a discretization artifact
-  that the halved step removes (2.4489 s; the plan's own grid error is 1e-3).
+- A new plan's default grid is the plan's own interval count N (at least
+  :data:`MIN_INTERVALS`) over what is left, a finer step than the plan's: every re-plan of a
+  plan then solves one shared NLP (its states are node bounds). On the old step itself a
+  re-plan at a node reproduces the rest of the plan (the principle of optimality on the same
+  grid: 1e-8 measured), but from a state inside an interval the shifted grid measured up to
+  20 % slower on the elbow (2.917 against 2.452 s from t = 0.5 s, N = 100): a
+  discretization artifact, gone on the default grid (2.4504 s, 19 iterations).
 - A time-optimal plan rides its limits, so from its state a tighter limit is often out of
   reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
   tried): refused with the state, the limits and the solver's status.
@@ -61,7 +62,7 @@ def replan(
     t_join = _join_time(plan, t, latency)
     head, rest = plan.before(t_join), plan.after(t_join)
     limits = plan.limits if limits is None else limits
-    options.setdefault("intervals", _remaining_intervals(plan, t_join))
+    options.setdefault("intervals", _intervals(plan))
     if method == "ipopt":
         options.setdefault("guess", rest)
     try:
@@ -157,6 +158,8 @@ def _join_time(plan: Trajectory, t: float, latency: float) -> float:
     return t_join
 
 
-def _remaining_intervals(plan: Trajectory, t_join: float) -> int:
-    left = int(np.count_nonzero(plan.t > t_join + 1e-12 * plan.motion_time))
-    return max(MIN_INTERVALS, 2 * left)
+def _intervals(plan: Trajectory) -> int:
+    """The re-plan's grid: the plan's own interval count (its last part's), so that every
+    re-plan of it solves the same shared NLP (:mod:`.solvers.transcription`)."""
+    last = plan.parts[-1] if isinstance(plan, SplicedTrajectory) else plan
+    return max(MIN_INTERVALS, last.t.size - 1)

@@ -180,3 +180,35 @@ def test_a_stop_spliced_to_a_plan(elbow, ipopt_plan):
     stopped = online.stop(ipopt_plan, 1.0, latency=0.02, intervals=60)
     assert stopped.sd[-1] == 0.0 and stopped.s[-1] < 1.0
     assert stopped.check_result.within_limits and not stopped.check_result.defects
+
+
+def test_the_cli_and_the_batch_take_states(tmp_path, capsys):
+    """--start/--end/--stop-by reach the solver and the JSON report records them; a job's
+    options take the same keys; bad states are refused naming the option."""
+    import json
+
+    from spctom_casadi import batch
+    from spctom_casadi.cli import main
+
+    report = tmp_path / "plan.json"
+    argv = ["solve", "--start", "0.3,0.4", "--stop-by", "1", "--intervals", "60"]
+    assert main([*argv, "--json", str(report)]) == 0
+    got = json.loads(report.read_text())
+    assert got["start_state"] == {"s": 0.3, "sd": 0.4, "sdd": 0.0, "free_s": False}
+    assert got["end_state"]["free_s"] and got["end_state"]["sd"] == 0.0
+    for bad, said in (
+        (["--start", "0.3,-1"], "sd must be >= 0"),
+        (["--start", "0.3,0.4", "--method", "quintic"], "plans from rest"),
+        (["--end", "0.5", "--stop-by", "1"], "not both"),
+    ):
+        assert main(["solve", *bad]) == 2
+        assert said in capsys.readouterr().err
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text(
+        '[[job]]\nname = "a"\nmethod = "pctom"\n'
+        "options = { start = [0.3, 0.4], end = [0.8, 0.2] }\n"
+        '[[job]]\nname = "b"\nmethod = "pctom"\noptions = { start = "fast" }\n'
+    )
+    rows = {r["job"]: r for r in batch.run(jobs, tmp_path / "out", workers=1, progress=False).rows}
+    assert rows["a"]["status"] == "success"
+    assert rows["b"]["status"] == "bad_input" and "start = 'fast'" in rows["b"]["message"]

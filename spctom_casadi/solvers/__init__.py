@@ -34,6 +34,7 @@ def solve(method: str, dynamics, limits, **options):
     (:attr:`PathDynamics.has_tool_point`).
     """
     _check_options(method, options)
+    options = _with_states(options)
     if method in ("ftm", "quintic") and {"start", "end"} & set(options):
         raise ValueError(
             f"the {method} plans from rest at s = 0 to rest at s = 1: plan between other "
@@ -121,6 +122,37 @@ def _check_options(method: str, options: dict) -> None:
     for key in NUMBER_OPTIONS:
         if options.get(key) is not None and not _is_real(options[key]):
             raise ValueError(f"{key} = {options[key]!r}: a number")
+
+
+def _with_states(options: dict) -> dict:
+    """``start`` and ``end`` given as [s, sd, sdd] (a job file, the CLI) made States, and
+    ``stop_by`` = S made the end state of a stop by S (ValueError naming the option)."""
+    from spctom_casadi.problem.states import State, stop_at
+
+    out = dict(options)
+    for key in ("start", "end"):
+        value = out.get(key)
+        if value is None or isinstance(value, State):
+            continue
+        values = list(value) if isinstance(value, list | tuple) else None
+        if not values or len(values) > 3 or not all(_is_real(v) for v in values):
+            raise ValueError(f"{key} = {value!r}: a state is [s, sd, sdd] (sd, sdd optional)")
+        try:
+            out[key] = State(*values)
+        except ValueError as err:
+            raise ValueError(f"{key} = {value!r}: {err}") from None
+    if out.get("stop_by") is not None:
+        if "end" in out:
+            raise ValueError("give an end state or stop_by, not both")
+        by = out.pop("stop_by")
+        if not _is_real(by):
+            raise ValueError(f"stop_by = {by!r}: an s in [0, 1]")
+        try:
+            out["end"] = stop_at(by)
+        except ValueError as err:
+            raise ValueError(f"stop_by = {by!r}: {err}") from None
+    out.pop("stop_by", None)
+    return out
 
 
 def _is_real(value) -> bool:

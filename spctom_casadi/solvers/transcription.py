@@ -836,6 +836,6 @@ def solve_ipopt(
             len(mesh) > 1 and abs(mesh[-1][1] - mesh[-2][1]) <= refine_tol * mesh[-1][1]
         )
         if done or max_intervals < 2 * N:
-            traj.info.mesh, traj.info.guess = mesh, getattr(first, "method", str(guess))
+            traj.info.mesh, traj.info.guess = mesh, first.method
             return traj
         first, N = traj, 2 * N

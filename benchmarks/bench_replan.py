@@ -1,0 +1,100 @@
+"""Re-plan latency: a plan being executed, re-planned from its state 20 ms ahead.
+
+    pip install -e ".[bench]"          # example-robot-data, for the UR5
+    python benchmarks/bench_replan.py [--times 0.1,0.3,0.5,0.7,0.9] [--repeat 3]
+
+Cases: the elbow on the parabolic path (medium limits, the default plan) and the UR5 of
+example-robot-data on the README's weld line (pose IK, URDF torque, position and velocity
+limits, 10 x effort per second torque rate, 0.5 m/s tool speed). For each, the plan is
+solved once, then re-planned (:func:`spctom_casadi.online.replan`, 20 ms latency) at the
+given fractions of its motion time, with unchanged limits and with torque-rate limits 20 %
+higher, and stopped there (:func:`spctom_casadi.online.stop`). "warm": the same re-plans a
+second time in the process (the shared NLP of that grid built, the libraries compiled);
+"first": the first re-plan of each kind. Every figure is the wall time of the whole call:
+the cut, the solve, the splice and its certificate. Targets (issue 23): the elbow <= 50 ms,
+the UR5 weld line <= 150 ms per warm re-plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import sysconfig
+import time
+from pathlib import Path
+
+import spctom_casadi as sc
+from spctom_casadi import online, solvers
+from spctom_casadi.batch.problem import Problem
+
+HERE = Path(__file__).resolve().parent.parent
+UR5 = (
+    Path(sysconfig.get_paths()["purelib"])
+    / "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+)
+
+
+def cases():
+    elbow = sc.PathDynamics(sc.load_robot("elbow"), sc.load_path("parabolic"))
+    yield "elbow parabolic", elbow, sc.load_limits("elbow", "medium"), 50.0
+    if not UR5.is_file():
+        print(f"(no UR5: {UR5} missing; pip install example-robot-data)", file=sys.stderr)
+        return
+    problem = Problem(
+        path=str(HERE / "docs/examples/ur5_weld.toml"),
+        robot=str(UR5),
+        tip="tool0",
+        limits_file=str(HERE / "docs/examples/ur5_limits.toml"),
+        tool_speed=0.5,
+    )
+    robot = problem.load_robot()
+    yield "UR5 weld line", problem.dynamics(robot), problem.limits_for(robot), 150.0
+
+
+def timed(call) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = call()
+    return 1e3 * (time.perf_counter() - t0), out
+
+
+def run_case(name, dyn, limits, target, fractions, repeat) -> None:
+    plan = solvers.solve("ipopt", dyn, limits)
+    kinds = {
+        "same limits": lambda t: online.replan(plan, t, latency=0.02),
+        "jerk x1.2": lambda t: online.replan(plan, t, limits.scale_jerk(1.2), latency=0.02),
+        "stop": lambda t: online.stop(plan, t, latency=0.02),
+    }
+    print(f"\n{name}: plan T = {plan.motion_time:.4f} s, N = {plan.t.size - 1}")
+    print("| re-plan | first [ms] | warm median [ms] | warm max [ms] | iterations | T after [s] |")
+    print("|---|---|---|---|---|---|")
+    for kind, call in kinds.items():
+        first, warm, its, Ts = [], [], [], []
+        for f in fractions:
+            t = f * plan.motion_time
+            ms, out = timed(lambda t=t: call(t))
+            first.append(ms)
+            for _ in range(repeat):
+                ms, out = timed(lambda t=t: call(t))
+                warm.append(ms)
+            its.append(out.parts[-1].info.ipopt_iterations)
+            Ts.append(out.motion_time)
+        print(
+            f"| {kind} | {statistics.median(first):.0f} | {statistics.median(warm):.0f} | "
+            f"{max(warm):.0f} | {min(its)}-{max(its)} | {min(Ts):.4f}-{max(Ts):.4f} |"
+        )
+    print(f"target: warm re-plan <= {target:.0f} ms")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--times", default="0.1,0.3,0.5,0.7,0.9", help="fractions of T")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    fractions = [float(v) for v in args.times.split(",")]
+    for case in cases():
+        run_case(*case, fractions, args.repeat)
+
+
+if __name__ == "__main__":
+    main()
