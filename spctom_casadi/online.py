@@ -1,5 +1,5 @@
-"""On-line use along the path: re-plan a motion being executed, stop on the path, and join
-the pieces into one certified motion.
+"""On-line use along the path: re-plan a motion being executed, stop on the path, join the
+pieces into one certified motion, and chain motions along two paths that meet.
 
 A plan being executed is cut at the join time t_j = t + ``latency`` (the state the robot will
 be in when the new plan takes over: :meth:`Trajectory.before` and :meth:`Trajectory.after`
@@ -38,7 +38,8 @@ from dataclasses import replace
 import numpy as np
 
 from spctom_casadi import solvers
-from spctom_casadi.errors import PlanningError
+from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
 from spctom_casadi.problem.states import State, stop_at
 from spctom_casadi.trajectory import TOLERANCE, Check, Trajectory
@@ -163,3 +164,93 @@ def _intervals(plan: Trajectory) -> int:
     re-plan of it solves the same shared NLP (:mod:`.solvers.transcription`)."""
     last = plan.parts[-1] if isinstance(plan, SplicedTrajectory) else plan
     return max(MIN_INTERVALS, last.t.size - 1)
+
+
+# The two paths' tangents and accelerations at the join agree to this, relative to their
+# size: a path file's waypoints or a Cartesian path through the IK carry ~1e-12 of round-off
+JOIN_RTOL = 1e-7
+
+
+def join_state(first: Trajectory, second: PathDynamics) -> State:
+    """The start state on path ``second`` that continues ``first``'s end motion: qd and qdd
+    equal on both sides (q1' sd1 = q2' sd2, q1' sdd1 + q1'' sd1^2 = q2' sdd2 + q2'' sd2^2,
+    2.23-2.24), solved for sd2, sdd2 by least squares. ValueError when the paths do not meet
+    in position, or their tangents (at a moving join) or accelerations do not allow it: then
+    join them at rest, or make them meet with the same direction and curvature."""
+    end = first.dynamics.evaluate([first.s[-1]])
+    start = second.evaluate([0.0])
+    q1, d1, dd1 = end.q[0], end.dq[0], end.ddq[0]
+    q2, d2, dd2 = start.q[0], start.dq[0], start.ddq[0]
+    scale = max(1.0, float(np.abs(q1).max()))
+    if np.abs(q1 - q2).max() > JOIN_RTOL * scale:
+        raise ValueError(
+            f"the paths do not meet: q at the end of {first.dynamics.path.name!r} is "
+            f"{np.round(q1, 6).tolist()}, at the start of {second.path.name!r} "
+            f"{np.round(q2, 6).tolist()}"
+        )
+    qd = d1 * first.sd[-1]
+    qdd = d1 * first.end.sdd + dd1 * first.sd[-1] ** 2
+    sd2 = float(d2 @ qd / (d2 @ d2))
+    sdd2 = float(d2 @ (qdd - dd2 * sd2**2) / (d2 @ d2))
+    for what, want, got in (
+        ("joint velocity (the tangents' directions differ)", qd, d2 * sd2),
+        ("joint acceleration (the paths' curvatures differ)", qdd, d2 * sdd2 + dd2 * sd2**2),
+    ):
+        if np.abs(want - got).max() > JOIN_RTOL * max(1e-12, float(np.abs(want).max())):
+            raise ValueError(
+                f"the paths cannot join in motion: the {what} at the join cannot be "
+                f"continued on {second.path.name!r}; join them at rest"
+            )
+    return State(0.0, max(sd2, 0.0), sdd2)
+
+
+def chain(
+    first: Trajectory,
+    second: PathDynamics,
+    limits: Limits | None = None,
+    *,
+    end: State | None = None,
+    method: str = "ipopt",
+    **options,
+) -> Chain:
+    """``first``, then a plan along ``second`` from the state that continues it
+    (:func:`join_state`) to ``end`` (rest at its s = 1 by default), within ``limits``
+    (default: ``first``'s); certified as one motion across the join."""
+    limits = first.limits if limits is None else limits
+    start = join_state(first, second)
+    kw = {"end": end} if end is not None else {}
+    nxt = solvers.solve(method, second, limits, start=start, **kw, **options)
+    return Chain((first, replace(nxt, t=nxt.t - nxt.t[0] + first.t[-1]))).certified()
+
+
+class Chain:
+    """Motions along different paths, each starting where the last ends (:func:`chain`)."""
+
+    def __init__(self, parts: tuple[Trajectory, ...]) -> None:
+        self.parts = tuple(parts)
+
+    @property
+    def motion_time(self) -> float:
+        return float(self.parts[-1].t[-1] - self.parts[0].t[0])
+
+    def join_gaps(self) -> list[float]:
+        """Per join, the largest jump of q, qd or qdd, relative to the largest of them."""
+        gaps = []
+        for a, b in zip(self.parts, self.parts[1:], strict=False):
+            left, right = a.sample([a.t[-1]]), b.sample([b.t[0]])
+            pair = [np.concatenate([x.q, x.qd, x.qdd], axis=None) for x in (left, right)]
+            gaps.append(float(np.abs(pair[0] - pair[1]).max() / max(1.0, np.abs(pair[0]).max())))
+        return gaps
+
+    def certified(self, tolerance: float = TOLERANCE) -> Chain:
+        """Every part certified (its own dense check and states), every join continuous in
+        q, qd and qdd (to :data:`JOIN_RTOL`); PlanningError otherwise."""
+        for part in self.parts:
+            part.certified(tolerance)
+        bad = [(k, g) for k, g in enumerate(self.join_gaps()) if g > JOIN_RTOL]
+        if bad:
+            k, g = bad[0]
+            raise PlanningError(
+                Status.ERROR, f"the motions do not join at join {k + 1}: q, qd, qdd jump by {g:.3g}"
+            )
+        return self

@@ -212,3 +212,43 @@ def test_the_cli_and_the_batch_take_states(tmp_path, capsys):
     rows = {r["job"]: r for r in batch.run(jobs, tmp_path / "out", workers=1, progress=False).rows}
     assert rows["a"]["status"] == "success"
     assert rows["b"]["status"] == "bad_input" and "start = 'fast'" in rows["b"]["message"]
+
+
+def test_two_segments_chain_in_motion():
+    """Two straight joint lines of the elbow that meet with one direction (B - A parallel to
+    C - B, different lengths): the first ends moving, the second starts from the state that
+    continues it (sd scaled by the lengths' ratio), and the chain is certified with q, qd,
+    qdd continuous at the join to 1e-9; a second line turning away is refused."""
+    robot, limits = load_robot("elbow"), load_limits("elbow", "medium")
+    A, B = np.array([0.1, 0.9, -1.3]), np.array([0.3, 0.8, -1.2])
+    C = B + 1.5 * (B - A)
+    first_dyn = PathDynamics(robot, waypoint_path("AB", [A, B]))
+    second_dyn = PathDynamics(robot, waypoint_path("BC", [B, C]))
+    first = solvers.solve("ipopt", first_dyn, limits, end=State(1.0, 0.5), intervals=60)
+    chained = online.chain(first, second_dyn, intervals=60)
+    assert max(chained.join_gaps()) <= 1e-9
+    assert chained.parts[1].start.sd == pytest.approx(0.5 / 1.5, rel=1e-9)
+    assert chained.motion_time == pytest.approx(
+        first.motion_time + chained.parts[1].motion_time
+    )
+    away = PathDynamics(robot, waypoint_path("BD", [B, B + np.array([0.2, 0.0, 0.1])]))
+    with pytest.raises(ValueError, match="tangents' directions differ"):
+        online.chain(first, away)
+
+
+def test_a_chain_that_does_not_join_is_refused():
+    """The first line ends moving; a second plan from rest is no continuation: certified()
+    raises (qd jumps at the join)."""
+    robot, limits = load_robot("elbow"), load_limits("elbow", "medium")
+    A, B = np.array([0.1, 0.9, -1.3]), np.array([0.3, 0.8, -1.2])
+    first = solvers.solve(
+        "ipopt", PathDynamics(robot, waypoint_path("AB", [A, B])), limits,
+        end=State(1.0, 0.5), intervals=40,
+    )  # fmt: skip
+    second_dyn = PathDynamics(robot, waypoint_path("BC", [B, 2 * B - A]))
+    from_rest = solvers.solve("ipopt", second_dyn, limits, intervals=40)
+    from dataclasses import replace
+
+    shifted = replace(from_rest, t=from_rest.t + first.t[-1])
+    with pytest.raises(PlanningError, match="do not join"):
+        online.Chain((first, shifted)).certified()
