@@ -212,7 +212,7 @@ def solve(method: str, dyn: PathDynamics, limits, args) -> Trajectory:
 
 def solver_options(method: str, args) -> dict:
     """The solver keywords the command-line flags give (shared with batch jobs)."""
-    states = {k: getattr(args, k, None) for k in ("start", "end", "stop_by")}
+    states = {k: getattr(args, k, None) for k in ("start", "end", "stop_by", "duration")}
     return {k: v for k, v in states.items() if v is not None} | {
         "pctom": {"intervals": 1000 if args.grid is None else args.grid, "progress": _progress},
         "ipopt": {
@@ -470,6 +470,12 @@ def _add_states(p: argparse.ArgumentParser) -> None:
             help=f"the {name} state: s, sd [1/s], sdd [1/s^2] (default {default}; "
             "ipopt and pctom; docs/online.md)",
         )
+    p.add_argument(
+        "--duration",
+        type=DURATION,
+        help="a motion of exactly this time [s] within the limits, needing the least "
+        "fraction of them (ipopt; quintic: the quintic of that time); exit 3 below the optimum",
+    )
     p.add_argument(
         "--stop-by",
         type=float,

@@ -145,22 +145,12 @@ def slowed_to(traj: Trajectory, duration: float) -> Trajectory:
             "within these limits"
         )
     alpha = T / duration
-    slow = Trajectory(
-        traj.dynamics,
-        traj.limits,
-        traj.t / alpha,
-        traj.s,
-        traj.sd * alpha,
-        traj.sdd * alpha**2,
-        traj.sddd * alpha**3,
-        f"{traj.method} slowed to {duration:g} s",
-        info=replace(traj.info, time_scale=alpha)
+    info = (
+        replace(traj.info, time_scale=alpha)
         if isinstance(traj.info, RetimeInfo)
-        else RetimeInfo(traj.info, T, time_scale=alpha),
-        sdd_jumps=traj.sdd_jumps,
-        sdddd=None if traj.sdddd is None else traj.sdddd * alpha**4,
+        else RetimeInfo(traj.info, T, time_scale=alpha)
     )
-    return slow.certified()
+    return traj.time_scaled(duration, f"{traj.method} slowed to {duration:g} s", info).certified()
 
 
 def read_waypoints(path) -> tuple[np.ndarray, tuple[str, ...]]:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import csv
 import json
 import zipfile
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import asdict, dataclass, field, is_dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -154,6 +154,21 @@ class Trajectory:
     @property
     def motion_time(self) -> float:
         return float(self.t[-1] - self.t[0])
+
+    def time_scaled(self, duration: float, method: str | None = None, info=None) -> Trajectory:
+        """The same path motion run in ``duration`` s: s_new(t) = s(alpha t), alpha = T /
+        duration, so sd scales by alpha, sdd by alpha^2, sddd by alpha^3 (exact); not
+        certified (a slower motion keeps kinematic limits, not always torque ones)."""
+        a = self.motion_time / duration
+        return Trajectory(
+            self.dynamics, self.limits, self.t[0] + (self.t - self.t[0]) / a, self.s,
+            self.sd * a, self.sdd * a**2, self.sddd * a**3, method or self.method,
+            info=self.info if info is None else info, sdd_jumps=self.sdd_jumps,
+            sdddd=None if self.sdddd is None else self.sdddd * a**4,
+            jerk_jumps=self.jerk_jumps,
+            start=replace(self.start, sd=self.start.sd * a, sdd=self.start.sdd * a**2),
+            end=replace(self.end, sd=self.end.sd * a, sdd=self.end.sdd * a**2),
+        )  # fmt: skip
 
     def state_at(self, t: float) -> State:
         """The motion state at time t (a boundary state for a plan from there)."""

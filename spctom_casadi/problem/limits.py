@@ -236,6 +236,25 @@ class Limits:
         """Any limit on the tool point's motion (it needs a path with a tool point)."""
         return self.tool_speed_max is not None or self.tool_acceleration_max is not None
 
+    def shrunk(self, fraction: float) -> Limits:
+        """Every range scaled by ``fraction`` about its midpoint (the symmetric ones: their
+        max times it): the limits a plan needing ``fraction`` of each range must keep."""
+        if not 0 < fraction <= 1:
+            raise ValueError(f"the fraction of the limits must lie in (0, 1], got {fraction}")
+        out = {}
+        for lo, hi in (("torque_min", "torque_max"), ("jerk_min", "jerk_max")):
+            a, b = getattr(self, lo), getattr(self, hi)
+            if a is not None:
+                mid, half = (a + b) / 2, fraction * (b - a) / 2
+                out[lo], out[hi] = mid - half, mid + half
+        for name in (k.fields[0] for k in JOINT_KINDS):
+            if getattr(self, name) is not None:
+                out[name] = fraction * getattr(self, name)
+        for name in ("tool_speed_max", "tool_acceleration_max"):
+            if getattr(self, name) is not None:
+                out[name] = fraction * getattr(self, name)
+        return replace(self, name=f"{self.name} at {fraction:.4g}", **out)
+
     def scale_jerk(self, factor: float) -> Limits:
         """Jerk limits multiplied by ``factor`` (the convergence study)."""
         if not self.has_jerk or factor <= 0:

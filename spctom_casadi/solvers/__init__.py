@@ -26,7 +26,8 @@ def solve(method: str, dynamics, limits, **options):
 
     - ``pctom``: :func:`.pctom.solve_pctom` on the limits without rates (torque, joint
       velocity and acceleration);
-    - ``ipopt``: :func:`.transcription.solve_ipopt`;
+    - ``ipopt``: :func:`.transcription.solve_ipopt`; with ``duration``, the motion of exactly
+      that time that needs the least fraction of the limits, :func:`.duration.solve_duration`;
     - ``ftm``: :func:`.ftm.method.solve_ftm`;
     - ``quintic``: :func:`.quintic.solve_quintic` when a ``duration`` or ``v_max``/``a_max``
       is given, else the fastest quintic within the limits, :func:`.quintic.stretch_to_limits`.
@@ -35,6 +36,11 @@ def solve(method: str, dynamics, limits, **options):
     """
     _check_options(method, options)
     options = _with_states(options)
+    if method in ("pctom", "ftm") and options.get("duration") is not None:
+        raise ValueError(
+            f"the {method} plans the fastest motion only: a fixed duration with method "
+            "'ipopt' (or 'quintic')"
+        )
     if method in ("ftm", "quintic") and {"start", "end"} & set(options):
         raise ValueError(
             f"the {method} plans from rest at s = 0 to rest at s = 1: plan between other "
@@ -49,6 +55,10 @@ def solve(method: str, dynamics, limits, **options):
         from spctom_casadi.solvers.pctom import solve_pctom
 
         return solve_pctom(dynamics, planned_limits(method, limits), **options)
+    if method == "ipopt" and options.get("duration") is not None:
+        from spctom_casadi.solvers.duration import solve_duration
+
+        return solve_duration(dynamics, limits, **options)
     if method == "ipopt":
         from spctom_casadi.solvers.transcription import solve_ipopt
 

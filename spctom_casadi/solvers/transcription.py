@@ -554,10 +554,18 @@ class Transcription:
         self._multipliers = (sol["lam_x"], sol["lam_g"])
         return sol
 
-    def _bounds(self, t_max: float, start: State = REST_START, end: State = REST_END):
+    def _bounds(
+        self,
+        t_max: float,
+        start: State = REST_START,
+        end: State = REST_END,
+        duration: float | None = None,
+    ):
         N, lay, nx = self.N, self.layout, self.layout.nx
         lbx, ubx = np.full(lay.size, -np.inf), np.full(lay.size, np.inf)
         lbx[:N], ubx[:N] = 1e-3 / N, t_max / N
+        if duration is not None:  # the motion time fixed: the first step (the rows make the
+            lbx[0] = ubx[0] = duration / N  # others equal; fixing all would repeat them)
         X_lb = np.tile([0.0, 0.0] + [-np.inf] * (nx - 2), (N + 1, 1))
         X_ub = np.tile([1.0] + [np.inf] * (nx - 1), (N + 1, 1))
         # the boundary states: s, sd, sdd fixed at both ends (a stop's s free up to end.s);
@@ -595,10 +603,13 @@ class Transcription:
         max_time: float | None = None,
         start: State = REST_START,
         end: State = REST_END,
+        duration: float | None = None,
     ) -> Trajectory:
         """Minimum-time motion within ``limits`` from ``start`` to ``end`` (rest to rest by
         default; the states are bounds of the first and last node, so the NLP is the same
-        for every state) from the initial guess ``guess``, certified
+        for every state) from the initial guess ``guess``, certified; with ``duration``, a
+        motion of exactly that time (the steps fixed: a feasibility problem, answered near
+        the start point; :mod:`.duration` chooses the limits that make it the smoothest)
         (:func:`~spctom_casadi.solvers.certify.certify_with_backoff`: a back-off re-solve
         starts warm from the last solution).
 
@@ -619,7 +630,9 @@ class Transcription:
         t_guess = float(np.sum(w0[: self.N]))
         if max_time is not None:
             w0[: self.N] = np.fmin(w0[: self.N], max_time / self.N)
-        lbx, ubx, lbg, ubg = self._bounds(max_time or 100 * t_guess, start, end)
+        if duration is not None:
+            w0[: self.N] = duration / self.N
+        lbx, ubx, lbg, ubg = self._bounds(max_time or 100 * t_guess, start, end, duration)
         iterations, functions, warm = 0, 0.0, guess is None
         # the intervals' own margins, kept over uniform back-offs. A warm re-plan with the
         # same limits starts from the last solve's (its solution rides them: 1 iteration);
