@@ -72,10 +72,10 @@ def run_case(name, dyn, limits, target, fractions, repeat) -> None:
         first, warm, its, Ts = [], [], [], []
         for f in fractions:
             t = f * plan.motion_time
-            ms, out = timed(lambda t=t: call(t))
+            ms, out = timed(lambda t=t, call=call: call(t))
             first.append(ms)
             for _ in range(repeat):
-                ms, out = timed(lambda t=t: call(t))
+                ms, out = timed(lambda t=t, call=call: call(t))
                 warm.append(ms)
             its.append(out.parts[-1].info.ipopt_iterations)
             Ts.append(out.motion_time)
