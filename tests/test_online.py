@@ -228,9 +228,7 @@ def test_two_segments_chain_in_motion():
     chained = online.chain(first, second_dyn, intervals=60)
     assert max(chained.join_gaps()) <= 1e-9
     assert chained.parts[1].start.sd == pytest.approx(0.5 / 1.5, rel=1e-9)
-    assert chained.motion_time == pytest.approx(
-        first.motion_time + chained.parts[1].motion_time
-    )
+    assert chained.motion_time == pytest.approx(first.motion_time + chained.parts[1].motion_time)
     away = PathDynamics(robot, waypoint_path("BD", [B, B + np.array([0.2, 0.0, 0.1])]))
     with pytest.raises(ValueError, match="tangents' directions differ"):
         online.chain(first, away)
