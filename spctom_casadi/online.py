@@ -45,6 +45,11 @@ from spctom_casadi.problem.states import State, stop_at
 from spctom_casadi.trajectory import TOLERANCE, Check, Trajectory
 
 MIN_INTERVALS = 20
+SLOW_DOWN_MARGIN = 0.1  # the slow-down ends 10 % below the new velocity room, so that the
+# next plan has room to follow a path whose speed room shrinks ahead
+SLOW_DOWN_ROUNDS = 3  # re-aims of its end speed at the s where it ends
+SLOW_DOWN_INTERVALS = 40  # a slow-down is short (the UR5's 0.5 -> 0.2 m/s: 42 ms): a grid
+# of the plan's size made its steps 0.2 ms and Ipopt's solve 5 s
 
 
 def replan(
@@ -64,20 +69,32 @@ def replan(
     head, rest = plan.before(t_join), plan.after(t_join)
     limits = plan.limits if limits is None else limits
     options.setdefault("intervals", _intervals(plan))
-    if method == "ipopt":
-        options.setdefault("guess", rest)
-    try:
-        new = solvers.solve(
-            method, plan.dynamics, limits, start=head.end, end=end or plan.end, **options
-        )
-    except PlanningError as err:
-        raise PlanningError(
-            err.status,
-            f"no plan from the state at t = {t_join:.6g} s {head.end} to {end or plan.end} "
-            f"within limits {limits.name!r}: {err}",
-            err.info,
-        ) from err
-    return splice(head, new)
+    old = (plan.parts[-1] if isinstance(plan, SplicedTrajectory) else plan).limits
+    goal = end or plan.end
+
+    def solve_from(head: Trajectory, **guess) -> SplicedTrajectory:
+        try:
+            new = solvers.solve(
+                method, plan.dynamics, limits, start=head.end, end=goal, **guess, **options
+            )
+        except PlanningError as err:
+            raise PlanningError(
+                err.status,
+                f"no plan from the state at t = {head.t[-1]:.6g} s {head.end} to {goal} "
+                f"within limits {limits.name!r}: {err}",
+                err.info,
+            ) from err
+        return splice(head, new)
+
+    slows = method == "ipopt" and _lowers_speed(limits, old)
+    too_fast = head.end.sd > velocity_room(plan.dynamics, limits, head.end.s)
+    if not (slows and too_fast):  # else no plan can start there within the new limits
+        try:
+            return solve_from(head, **({"guess": rest} if method == "ipopt" else {}))
+        except PlanningError:
+            if not slows:
+                raise
+    return solve_from(splice(head, _slow_down(plan.dynamics, head, old, limits, options)))
 
 
 def stop(plan: Trajectory, t: float, *, latency: float = 0.0, s_max: float = 1.0, **options):
@@ -131,6 +148,17 @@ class SplicedTrajectory(Trajectory):
         traj.joins = np.array([p.t[0] for p in parts[1:]])
         return traj
 
+    def before(self, t: float) -> Trajectory:
+        """Up to t, each part keeping its own limits."""
+        whole = [p for p in self.parts if p.t[-1] <= t]
+        inside = [p.before(t) for p in self.parts if p.t[0] < t < p.t[-1]]
+        return _joined(whole + inside)
+
+    def after(self, t: float) -> Trajectory:
+        """From t on, each part keeping its own limits."""
+        inside = [p.after(t) for p in self.parts if p.t[0] <= t < p.t[-1]]
+        return _joined(inside[:1] + [p for p in self.parts if p.t[0] > t])
+
     def check(self, per_interval: int | None = None, tolerance: float = TOLERANCE) -> Check:
         """Each part's dense check against its own limits, and the motion check of the
         whole (the joins): the worst ratio of each kind over the parts."""
@@ -145,6 +173,10 @@ class SplicedTrajectory(Trajectory):
         samples = sum(c.samples for c in checks)
         self.check_result = Check(ratios, t_worst, samples, tolerance, defects)
         return self.check_result
+
+
+def _joined(parts: list[Trajectory]) -> Trajectory:
+    return parts[0] if len(parts) == 1 else SplicedTrajectory.of(parts)
 
 
 def _join_time(plan: Trajectory, t: float, latency: float) -> float:
@@ -254,3 +286,44 @@ class Chain:
                 Status.ERROR, f"the motions do not join at join {k + 1}: q, qd, qdd jump by {g:.3g}"
             )
         return self
+
+
+def velocity_room(dynamics: PathDynamics, limits: Limits, s: float) -> float:
+    """The largest sd at s that keeps the first-order limits (joint velocity, tool speed):
+    their ratios are linear in sd (qd = q' sd, |tool velocity| = |r'| sd); inf without them."""
+    co = dynamics.evaluate([s])
+    per_sd = [0.0]
+    if limits.velocity_max is not None:
+        per_sd.append(float(np.max(np.abs(co.dq[0]) / limits.velocity_max)))
+    if limits.tool_speed_max is not None and co.dr is not None:
+        per_sd.append(float(np.linalg.norm(co.dr[0]) / limits.tool_speed_max))
+    return 1.0 / max(per_sd) if max(per_sd) > 0 else np.inf
+
+
+def _lowers_speed(new: Limits, old: Limits) -> bool:
+    """Whether ``new`` lowers a first-order limit of ``old`` (a speed override)."""
+    pairs = ((new.velocity_max, old.velocity_max), (new.tool_speed_max, old.tool_speed_max))
+    return any(a is not None and (b is None or np.any(a < b)) for a, b in pairs)
+
+
+def _slow_down(
+    dyn: PathDynamics, head: Trajectory, old: Limits, limits: Limits, options: dict
+) -> Trajectory:
+    """The transition to lower speed limits: the soonest motion from ``head``'s end state,
+    within the limits in force (``old``), to rest in acceleration (sdd = 0) at a
+    pseudo-velocity SLOW_DOWN_MARGIN below what the new ``limits``' velocity rows allow where
+    it ends (re-aimed at that s, at most SLOW_DOWN_ROUNDS times)."""
+    state, target_s = head.end, head.end.s
+    slow_options = options | {"intervals": SLOW_DOWN_INTERVALS}
+    for _ in range(SLOW_DOWN_ROUNDS):
+        sd = velocity_room(dyn, limits, target_s) * (1 - SLOW_DOWN_MARGIN)
+        end = State(1.0, sd, 0.0, free_s=True)
+        part = solvers.solve("ipopt", dyn, old, start=state, end=end, **slow_options)
+        if part.sd[-1] <= velocity_room(dyn, limits, part.s[-1]) * (1 - SLOW_DOWN_MARGIN / 2):
+            return part
+        target_s = part.s[-1]
+    raise PlanningError(
+        Status.INFEASIBLE,
+        f"no slow-down from {state} under the new velocity limits found in "
+        f"{SLOW_DOWN_ROUNDS} rounds (the path's speed room changes too fast there)",
+    )

@@ -205,7 +205,8 @@ class Trajectory:
     def _cut(self, t: float, ending: bool = False):
         """The interval i holding t (t on its start node, or on its end node if ``ending``),
         the nodes after t, and the state at t of interval i's own polynomial."""
-        if not self.t[0] < t < self.t[-1]:
+        inside = self.t[0] < t <= self.t[-1] if ending else self.t[0] <= t < self.t[-1]
+        if not inside:
             raise ValueError(
                 f"t = {t:g} s is not inside the motion ({self.t[0]:g} to {self.t[-1]:g} s)"
             )

@@ -195,7 +195,8 @@ def test_the_cli_and_the_batch_take_states(tmp_path, capsys):
     assert main([*argv, "--json", str(report)]) == 0
     got = json.loads(report.read_text())
     assert got["start_state"] == {"s": 0.3, "sd": 0.4, "sdd": 0.0, "free_s": False}
-    assert got["end_state"]["free_s"] and got["end_state"]["sd"] == 0.0
+    # a stop's end state is where it stopped (the solver chose s)
+    assert got["end_state"]["s"] < 1.0 and got["end_state"]["sd"] == 0.0
     for bad, said in (
         (["--start", "0.3,-1"], "sd must be >= 0"),
         (["--start", "0.3,0.4", "--method", "quintic"], "plans from rest"),
@@ -250,3 +251,28 @@ def test_a_chain_that_does_not_join_is_refused():
     shifted = replace(from_rest, t=from_rest.t + first.t[-1])
     with pytest.raises(PlanningError, match="do not join"):
         online.Chain((first, shifted)).certified()
+
+
+def test_a_lower_speed_limit_mid_motion_slows_down_first():
+    """A speed override to 40 % while cruising at the velocity limit (identity dynamics on a
+    straight joint line, so the speed room is the same all along): the state itself breaks
+    the new limit, so the re-plan first slows down within the old limits (the soonest
+    motion to 10 % below the new room, sdd = 0), then plans within the new ones; each part
+    keeps its own limits, the joins are continuous, the last part keeps 40 %."""
+    from dataclasses import replace
+
+    dyn = PathDynamics(kinematic_robot(2), waypoint_path("line", [[0.0, 0.0], [2.0, 1.0]]))
+    limits = kinematic_limits(2, velocity=1.0, acceleration=2.0, jerk=10.0)
+    plan = solvers.solve("ipopt", dyn, limits, intervals=80)
+    t = 0.5 * plan.motion_time  # cruising: joint 1 at its 1 rad/s
+    assert plan.sample([t]).qd[0, 0] == pytest.approx(1.0, rel=2e-3)
+    slow = replace(limits, velocity_max=0.4 * limits.velocity_max, name="40 %")
+    spliced = online.replan(plan, t, slow, latency=0.02)
+    head, down, rest = spliced.parts
+    assert down.limits is limits and rest.limits is slow
+    assert rest.start.sd * 2.0 == pytest.approx(0.9 * 0.4, rel=1e-6)  # q1' = 2
+    assert rest.check().ratios["joint_velocity"] <= 1 + 1e-3
+    assert spliced.check_result.within_limits and not spliced.check_result.defects
+    for t_join in spliced.joins:
+        left, right = _join_values(spliced, float(t_join))
+        np.testing.assert_allclose(left, right, atol=1e-9 * max(1.0, np.abs(left).max()))

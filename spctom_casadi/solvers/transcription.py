@@ -718,6 +718,8 @@ class Transcription:
     ) -> Trajectory:
         H, X, U = (np.asarray(v) for v in self.layout.split(ca.DM(w)))
         t = np.r_[0.0, np.cumsum(H.ravel())]
+        if end.free_s:  # a stop (or slow-down) anywhere: the state it reached is its end
+            end = State(float(np.clip(X[0, -1], start.s, end.s)), end.sd, end.sdd)
         linear = self.control != "constant"
         # Ipopt may relax the bound sd >= 0 by ~1e-8 (bound_relax_factor): clip it.
         return Trajectory(
@@ -792,11 +794,7 @@ def initial_guess(
     if isinstance(guess, Trajectory):
         return guess
     if (start, end) != (REST_START, REST_END) and guess in ("quintic", "pctom"):
-        from spctom_casadi.solvers.pctom import pctom_stop, solve_pctom
-
-        if end.free_s:
-            return pctom_stop(dynamics, limits.without_rates(), start, end.s)
-        return solve_pctom(dynamics, limits.without_rates(), start=start, end=end)
+        return _pctom_guess(dynamics, limits.without_rates(), start, end)
     if guess == "quintic":
         from spctom_casadi.solvers.quintic import stretch_to_limits
 
@@ -808,6 +806,25 @@ def initial_guess(
 
         return solve_pctom(dynamics, limits.without_rates())
     raise ValueError(f"guess must be 'quintic', 'pctom' or a Trajectory, got {guess!r}")
+
+
+def _pctom_guess(dynamics: PathDynamics, limits: Limits, start: State, end: State):
+    """The PCTOM between the states as a start for Ipopt (a stop: its fastest stop; a free
+    end moving: the PCTOM to rest at end.s). A start a little above the PCTOM's bound (a
+    state of a plan certified to its 0.1 % tolerance) starts it from that bound instead."""
+    from spctom_casadi.solvers.pctom import pctom_stop, solve_pctom
+
+    for _ in range(2):
+        try:
+            if end.free_s:
+                return pctom_stop(dynamics, limits, start, end.s)
+            return solve_pctom(dynamics, limits, start=start, end=end)
+        except PlanningError as err:
+            bound = (err.info or {}).get("sd_max") if isinstance(err.info, dict) else None
+            if bound is None or not 0 < bound < start.sd:
+                raise
+            start = State(start.s, bound * (1 - 1e-6), start.sdd)
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def solve_ipopt(
