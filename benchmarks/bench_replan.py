@@ -20,19 +20,14 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import sysconfig
 import time
 from pathlib import Path
 
 import spctom_casadi as sc
 from spctom_casadi import online, solvers
-from spctom_casadi.batch.problem import Problem
 
-HERE = Path(__file__).resolve().parent.parent
-UR5 = (
-    Path(sysconfig.get_paths()["purelib"])
-    / "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
-)
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "docs" / "examples"))
+from ur5_online import UR5, weld_problem  # noqa: E402  (the worked example's problem)
 
 
 def cases():
@@ -41,15 +36,7 @@ def cases():
     if not UR5.is_file():
         print(f"(no UR5: {UR5} missing; pip install example-robot-data)", file=sys.stderr)
         return
-    problem = Problem(
-        path=str(HERE / "docs/examples/ur5_weld.toml"),
-        robot=str(UR5),
-        tip="tool0",
-        limits_file=str(HERE / "docs/examples/ur5_limits.toml"),
-        tool_speed=0.5,
-    )
-    robot = problem.load_robot()
-    yield "UR5 weld line", problem.dynamics(robot), problem.limits_for(robot), 150.0
+    yield "UR5 weld line", *weld_problem(), 150.0
 
 
 def timed(call) -> tuple[float, object]:
