@@ -19,6 +19,7 @@ acceleration alpha^2, jerk alpha^3; any motion needing less would, sped up, beat
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -27,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from spctom_casadi import solvers
+from spctom_casadi.errors import PlanningError
 from spctom_casadi.model import files
 from spctom_casadi.model.joint_path import JointPath, waypoint_path
 from spctom_casadi.model.robot import Robot
@@ -58,6 +60,13 @@ def kinematic_robot(n: int, joint_names: Sequence[str] = ()) -> Robot:
         joint_names=tuple(joint_names),
         description="identity dynamics for plain retiming",
     )
+
+
+def kinematic_words(message: str) -> str:
+    """A solver's message about the kinematic robot with its rows' real names: its "torque"
+    is the joint acceleration, its "torque rate" the joint jerk."""
+    message = re.sub(r"\btorque[_ ]rate\b", "joint jerk", message)
+    return re.sub(r"\btorque\b", "joint acceleration", message)
 
 
 def kinematic_limits(n: int, velocity=None, acceleration=None, jerk=None) -> Limits:
@@ -130,7 +139,11 @@ def retime(
             "jerk limit (--jerk), or plan with method 'ipopt' (--method ipopt, the default "
             "with --jerk)"
         )
-    traj = solvers.solve(method, dyn, limits, **options)
+    try:
+        traj = solvers.solve(method, dyn, limits, **options)
+    except PlanningError as err:  # in the kinematic robot's words (the module docstring)
+        words = kinematic_words(err.message)
+        raise PlanningError(err.status, words, err.info, err.trajectory) from err
     traj.info = RetimeInfo(traj.info, traj.motion_time)
     return traj if duration is None else slowed_to(traj, duration)
 

@@ -131,3 +131,18 @@ def test_cli_retime_keeps_position_limits(tmp_path):
 
     assert highest() > 1.005  # 1.008 on the quintic spline: the overshoot is real
     assert highest("--position-min=-2", "--position-max", "1") <= 1.0 + 1e-9
+
+
+def test_retime_failures_speak_of_accelerations_not_torques():
+    """The kinematic robot's rows are its joint accelerations ("torque") and jerks ("torque
+    rate"): a failure is reported in those words, the status kept."""
+    from spctom_casadi.errors import PlanningError, Status
+    from spctom_casadi.retime import kinematic_words
+
+    assert kinematic_words("torque 1.2 at t = 0.1 s, torque_rate 1.3") == (
+        "joint acceleration 1.2 at t = 0.1 s, joint jerk 1.3"
+    )
+    with pytest.raises(PlanningError) as err:  # no motion within 1e-3 s
+        retime([[0.0, 0.0], [1.0, 0.5]], acceleration=5.0, jerk=50.0, max_time=1e-3)
+    assert err.value.status in (Status.INFEASIBLE, Status.NOT_CONVERGED)
+    assert "torque" not in str(err.value)

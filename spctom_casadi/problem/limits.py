@@ -276,7 +276,11 @@ class Limits:
 
 def _check_pair(lo: np.ndarray, hi: np.ndarray, what: str, source: str, n: int) -> None:
     if lo.size != n or hi.size != n:
-        raise ValueError(f"{source}: {what} min/max need {n} entries each")
+        got = lo.size if lo.size != n else hi.size
+        raise ValueError(
+            f"{source}: {what} min/max need {n} entries each (one per joint, as the torque "
+            f"limits have), got {got}"
+        )
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):  # NaN passes lo < hi
         raise ValueError(
             f"{source}: {what} limits must be finite, got min {lo.tolist()}, max {hi.tolist()}"
