@@ -8,8 +8,9 @@ certification included), its planning passes alone on precomputed coefficients, 
 ``toppra`` is importable, toppra's TOPPRA (seidel LP solver) fed the very same A, B, Cg arrays
 on the same grid through a small custom constraint, in both of toppra's discretizations:
 "interpolation" (torque rows at both ends of each step, the scheme solve_pctom uses) and
-"collocation" (rows at the nodes only). toppra is a measuring stick only, never a dependency
-of the package; install it with ``pip install toppra``.
+"collocation" (rows at the nodes only); then both between moving boundary states (the
+PCTOM's ``start``/``end``, toppra's ``sd_start``/``sd_end``). toppra is a measuring stick
+only, never a dependency of the package; install it with ``pip install toppra``.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ def median_ms(fn, runs: int) -> tuple[float, object]:
     return statistics.median(times), out
 
 
-def toppra_solver(co, limits, interpolate: bool):
+def toppra_solver(co, limits, interpolate: bool, sd_start: float = 0.0, sd_end: float = 0.0):
     """A callable running TOPPRA on our coefficients; returns its motion time (or NaN)."""
     import toppra
     from toppra.constraint import DiscretizationType, LinearConstraint
@@ -66,7 +67,7 @@ def toppra_solver(co, limits, interpolate: bool):
         algo = toppra.algorithm.TOPPRA(
             [ArrayTorque()], path, gridpoints=co.s, solver_wrapper="seidel"
         )
-        _, sd, _ = algo.compute_parameterization(0.0, 0.0)
+        _, sd, _ = algo.compute_parameterization(sd_start, sd_end)
         if sd is None:
             return float("nan")
         sd = np.sqrt(np.maximum(np.asarray(sd) ** 2, 0.0))
@@ -109,6 +110,31 @@ def main() -> None:
                 f"toppra / our planning = {t_top / t_plan:.2f}, "
                 f"toppra / solve_pctom = {t_top / t_full:.2f}"
             )
+        boundary_speeds(dyn, limits, N, 1)
+
+
+# (s_start, sd_start, s_end, sd_end): moving starts and ends, as toppra's sd_start / sd_end
+STATES = [(0.0, 0.3, 1.0, 0.0), (0.2, 0.4, 0.9, 0.2), (0.0, 0.0, 0.6, 0.5)]
+
+
+def boundary_speeds(dyn, limits, N: int, runs: int) -> None:
+    """The PCTOM between moving states against toppra's with the same boundary speeds, on
+    the same grid over [s_start, s_end] and the same coefficients (interpolation)."""
+    from spctom_casadi.problem.states import State
+
+    for s0, sd0, s1, sd1 in STATES:
+        start, end = State(s0, sd0), State(s1, sd1)
+        try:
+            ours = solve_pctom(dyn, limits, intervals=N, start=start, end=end).motion_time
+        except Exception as err:  # noqa: BLE001  (a benchmark: print the refusal)
+            ours = float("nan")
+            print(f"    PCTOM {start} -> {end}: {err}")
+        co = dyn.evaluate(np.linspace(s0, s1, N + 1))
+        _, theirs = median_ms(toppra_solver(co, limits, True, sd0, sd1), runs)
+        print(
+            f"    s {s0:g} -> {s1:g}, sd {sd0:g} -> {sd1:g}: PCTOM T = {ours:.6f} s, toppra "
+            f"{theirs:.6f} s, relative difference {abs(ours - theirs) / theirs:.1e}"
+        )
 
 
 if __name__ == "__main__":
