@@ -72,6 +72,11 @@ class PiecewisePath(JointPath):
         coeffs = _interval_coefficients(h, self.derivatives[:-1], self.derivatives[1:])
         return h, np.ascontiguousarray(coeffs.transpose(1, 0, 2))  # (2k, m - 1, n)
 
+    def position_excess(self, lower: np.ndarray, upper: np.ndarray) -> float:
+        """The largest excess of q(s), s in [0, 1], over [lower, upper] (<= 0 inside):
+        exact, from each piece's values at its ends and at its derivative's real roots."""
+        return float(np.max(_overshoot(self._polynomials[1].transpose(1, 0, 2), lower, upper)))
+
     def derivatives_on(self, s_grid) -> np.ndarray:
         """q, q', q'' and q''' on ``s_grid`` in numpy, shape (4, len(s), n).
 

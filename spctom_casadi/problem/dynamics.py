@@ -47,7 +47,7 @@ import numpy as np
 
 from spctom_casadi.errors import ModelFileError, PathError
 from spctom_casadi.model.branches import Touch, find_touches, signed_root
-from spctom_casadi.model.joint_limits import POSITION_GRID, check_positions
+from spctom_casadi.model.joint_limits import POSITION_GRID, POSITION_TOL, check_positions
 from spctom_casadi.model.joint_path import JointPath, PiecewisePath
 from spctom_casadi.model.path import Path
 from spctom_casadi.model.robot import Robot
@@ -401,6 +401,9 @@ class PathDynamics:
             )
 
     def _check_positions(self) -> None:
+        limits = self.robot.limits
+        if self._spline and self.path.position_excess(limits.lower, limits.upper) <= POSITION_TOL:
+            return  # exact on the polynomial pieces; the samples below name where it leaves
         grid = np.linspace(0.0, 1.0, POSITION_GRID)
         if self._spline:  # numpy: the dense grid costs milliseconds
             q = self.path.derivatives_on(grid)[0]
