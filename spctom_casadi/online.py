@@ -15,7 +15,7 @@ Decisions:
   against the part's own limits (a re-plan may change them: a payload picked up, a speed
   override) plus the motion check of the whole, which asks s, sd and sdd to join at every
   node, the join included.
-- A new plan's default grid is the plan's own interval count N (at least
+- A new plan's default grid is the plan's own interval count N (its last part's; at least
   :data:`MIN_INTERVALS`) over what is left, a finer step than the plan's: every re-plan of a
   plan then solves one shared NLP (its states are node bounds). On the old step itself a
   re-plan at a node reproduces the rest of the plan (the principle of optimality on the same
@@ -39,6 +39,8 @@ import numpy as np
 
 from spctom_casadi import solvers
 from spctom_casadi.errors import PlanningError, Status
+from spctom_casadi.problem import curves
+from spctom_casadi.problem.constraints import Rows, second_order
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits
 from spctom_casadi.problem.states import State, stop_at
@@ -68,8 +70,8 @@ def replan(
     t_join = _join_time(plan, t, latency)
     head, rest = plan.before(t_join), plan.after(t_join)
     limits = plan.limits if limits is None else limits
-    options.setdefault("intervals", _intervals(plan))
-    old = (plan.parts[-1] if isinstance(plan, SplicedTrajectory) else plan).limits
+    options.setdefault("intervals", max(MIN_INTERVALS, _parts(plan)[-1].t.size - 1))
+    old = _parts(plan)[-1].limits
     goal = end or plan.end
 
     def solve_from(head: Trajectory, **guess) -> SplicedTrajectory:
@@ -109,12 +111,16 @@ def splice(head: Trajectory, tail: Trajectory) -> SplicedTrajectory:
     limits or the two do not join in s, sd and sdd)."""
     if tail.dynamics is not head.dynamics:
         raise ValueError("splice joins two motions along one path (the same PathDynamics)")
-    shifted = replace(tail, t=tail.t - tail.t[0] + head.t[-1], check_result=None)
-    return SplicedTrajectory.of([*_parts(head), shifted]).certified()
+    return SplicedTrajectory.of([*_parts(head), _moved(tail, head.t[-1])]).certified()
 
 
 def _parts(traj: Trajectory) -> list[Trajectory]:
     return list(traj.parts) if isinstance(traj, SplicedTrajectory) else [traj]
+
+
+def _moved(traj: Trajectory, t0: float) -> Trajectory:
+    """The same motion starting at time t0 (unchecked: its check is redone where it goes)."""
+    return replace(traj, t=traj.t - traj.t[0] + t0, check_result=None)
 
 
 class SplicedTrajectory(Trajectory):
@@ -191,13 +197,6 @@ def _join_time(plan: Trajectory, t: float, latency: float) -> float:
     return t_join
 
 
-def _intervals(plan: Trajectory) -> int:
-    """The re-plan's grid: the plan's own interval count (its last part's), so that every
-    re-plan of it solves the same shared NLP (:mod:`.solvers.transcription`)."""
-    last = plan.parts[-1] if isinstance(plan, SplicedTrajectory) else plan
-    return max(MIN_INTERVALS, last.t.size - 1)
-
-
 # The two paths' tangents and accelerations at the join agree to this, relative to their
 # size: a path file's waypoints or a Cartesian path through the IK carry ~1e-12 of round-off
 JOIN_RTOL = 1e-7
@@ -252,7 +251,7 @@ def chain(
     start = join_state(first, second)
     kw = {"end": end} if end is not None else {}
     nxt = solvers.solve(method, second, limits, start=start, **kw, **options)
-    return Chain((first, replace(nxt, t=nxt.t - nxt.t[0] + first.t[-1]))).certified()
+    return Chain((first, _moved(nxt, first.t[-1]))).certified()
 
 
 class Chain:
@@ -288,16 +287,19 @@ class Chain:
         return self
 
 
+SPEED_KINDS = ("joint_velocity", "tool_speed")  # the rows without sdd: bounds on sd alone
+
+
 def velocity_room(dynamics: PathDynamics, limits: Limits, s: float) -> float:
     """The largest sd at s that keeps the first-order limits (joint velocity, tool speed):
-    their ratios are linear in sd (qd = q' sd, |tool velocity| = |r'| sd); inf without them."""
-    co = dynamics.evaluate([s])
-    per_sd = [0.0]
-    if limits.velocity_max is not None:
-        per_sd.append(float(np.max(np.abs(co.dq[0]) / limits.velocity_max)))
-    if limits.tool_speed_max is not None and co.dr is not None:
-        per_sd.append(float(np.linalg.norm(co.dr[0]) / limits.tool_speed_max))
-    return 1.0 / max(per_sd) if max(per_sd) > 0 else np.inf
+    the VLC of their second-order rows alone (:func:`~spctom_casadi.problem.curves.vlc_rows`);
+    inf without them."""
+    rows = second_order(dynamics.evaluate([s]), limits)
+    keep = [i for i, name in enumerate(rows.names) if name in SPEED_KINDS]
+    if not keep:
+        return np.inf
+    speed = Rows(tuple(c[:, keep] for c in rows.coeffs), rows.lo[keep], rows.hi[keep], ())
+    return float(curves.vlc_rows(speed)[0])
 
 
 def _lowers_speed(new: Limits, old: Limits) -> bool:
