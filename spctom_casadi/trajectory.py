@@ -93,7 +93,7 @@ class Samples:
     qdd: np.ndarray
     qddd: np.ndarray
     torque: np.ndarray
-    torque_rate: np.ndarray
+    torque_rate: np.ndarray | None  # None: sampled without the rate terms
     tool_speed: np.ndarray | None = None  # |dr/ds| sd of the tool point [m/s]
     tool_acceleration: np.ndarray | None = None  # r' sdd + r'' sd^2 per axis [m/s^2]
 
@@ -253,8 +253,10 @@ class Trajectory:
         t = np.asarray(t, float).ravel()
         return self._samples(t, *self.state(t))
 
-    def _samples(self, t, s, sd, sdd, sddd) -> Samples:
-        co = self.dynamics.evaluate(s)
+    def _samples(self, t, s, sd, sdd, sddd, rates: bool = True) -> Samples:
+        """Samples at (t, s, sd, sdd, sddd); ``rates=False``: without the torque rate (None;
+        the coefficients by the robot stage's torque part alone)."""
+        co = self.dynamics.evaluate(s, rates)
         qd = co.dq * sd[:, None]
         qdd = co.dq * sdd[:, None] + co.ddq * sd[:, None] ** 2
         # the corrected (2.25): qddd = q3 sd^3 + 3 q2 sd sdd + q1 sddd (qk: k-th s-derivative)
@@ -270,7 +272,7 @@ class Trajectory:
             qdd,
             qddd,
             co.torque(sd, sdd),
-            co.torque_rate(sd, sdd, sddd),
+            co.torque_rate(sd, sdd, sddd) if rates else None,
             np.linalg.norm(co.dr, axis=1) * sd,
             co.dr * sdd[:, None] + co.ddr * sd[:, None] ** 2,
         )
@@ -283,20 +285,21 @@ class Trajectory:
         t = np.r_[self.t[0] + np.arange(n + 1) / rate_hz, self.t[-1]]
         return self.sample(np.unique(t))
 
-    def dense(self, per_interval: int = DENSE_PER_INTERVAL) -> Samples:
-        """Both ends and ``per_interval`` - 1 interior points of every interval."""
+    def dense(self, per_interval: int = DENSE_PER_INTERVAL, rates: bool = True) -> Samples:
+        """Both ends and ``per_interval`` - 1 interior points of every interval (``rates``:
+        as :meth:`_samples`)."""
         N = self.t.size - 1
         frac = np.linspace(0.0, 1.0, per_interval + 1)
         i = np.repeat(np.arange(N), frac.size)
         tau = np.tile(frac, N) * np.diff(self.t)[i]
-        return self._samples(self.t[i] + tau, *self._on_interval(i, tau))
+        return self._samples(self.t[i] + tau, *self._on_interval(i, tau), rates)
 
     def check(self, per_interval: int = DENSE_PER_INTERVAL, tolerance: float = TOLERANCE) -> Check:
         """Worst ratio of every limited quantity over the dense resampling (1 = on the
         limit), where it occurs, and the motion's defects; stored on the result."""
         if self.limits.has_tool_limits and not self.dynamics.has_tool_point:
             raise ValueError("tool limits on a path without a tool point: nothing to check")
-        d = self.dense(per_interval)
+        d = self.dense(per_interval, self.limits.has_rates)
         ratios, t_worst = {}, {}
         for kind, values in limited_values(d, self.limits):
             r = limit_ratio(values, *kind.bounds(self.limits))
@@ -310,7 +313,7 @@ class Trajectory:
         """Per interval, the worst ratio of every limited quantity on the dense resampling of
         :meth:`check` (its ``per_interval`` + 1 points from the interval's start to its end):
         where a plan breaks its limits, for a back-off local to those intervals."""
-        d, m = self.dense(per_interval), per_interval + 1
+        d, m = self.dense(per_interval, self.limits.has_rates), per_interval + 1
         worst = np.zeros((self.t.size - 1, m))
         for kind, values in limited_values(d, self.limits):
             r = limit_ratio(values, *kind.bounds(self.limits)).reshape(-1, m)

@@ -11,7 +11,7 @@ import pytest
 
 from spctom_casadi import Friction, Path, PathDynamics, Robot
 from spctom_casadi.model.joint_path import PiecewisePath, hermite_path, waypoint_path
-from spctom_casadi.problem.dynamics import FIELDS
+from spctom_casadi.problem.dynamics import FIELDS, RATE_FIELDS, _clearly_definite
 
 EPS = np.finfo(float).eps
 H = 1e-5  # FD step: truncation ~1e-11 |f'''|, roundoff ~1e-11 |f|: both well below the signal
@@ -289,3 +289,49 @@ def test_two_stages_equal_the_one_symbolic_function(kind):
     mats = pd.mass_matrix(grid[::100])
     ref_m = np.stack([np.asarray(robot.M_fun(q)) for q in co.q[::100]])
     assert np.max(np.abs(mats - ref_m)) <= 1e-14 * np.max(np.abs(ref_m))
+
+
+@pytest.mark.parametrize("kind", list(STAGE_CASES))
+def test_torque_part_of_the_robot_stage_equals_the_symbolic_function(kind):
+    """evaluate(s, rates=False), the robot stage's torque part (what the PCTOM and its
+    certificate use), against the one symbolic Function of s: every field it gives equal to
+    the same round-off as the whole stage (the test above), the rate terms absent, so that a
+    torque rate from them is refused rather than made up."""
+    robot, path, friction = STAGE_CASES[kind]()
+    pd = PathDynamics(robot, path, plan_friction=friction, compile=False)
+    grid = np.linspace(0.0, 1.0, 1301) * 0.999  # not the grid PathDynamics checked itself
+    co = pd.evaluate(grid, rates=False)
+    whole = pd.function.map(grid.size)(grid)
+    for name, value in zip((*FIELDS, "dr", "ddr"), whole, strict=True):
+        got = getattr(co, name)
+        if name in RATE_FIELDS:
+            assert got is None, name
+            continue
+        ref = np.asarray(value).T
+        assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref)), name
+    with pytest.raises(ValueError, match="without the rate terms"):
+        co.torque_rate(np.ones(grid.size), np.zeros(grid.size), np.zeros(grid.size))
+    full = pd.evaluate(grid)  # the rate terms asked for: evaluated, not the memo's torque part
+    assert all(getattr(full, name) is not None for name in RATE_FIELDS)
+    assert pd.evaluate(grid, rates=False) is full  # and the full grid serves the torque part
+
+
+def test_cholesky_screen_of_the_mass_matrix_implies_the_eigenvalue_test():
+    """The model check's Cholesky screen (M - 1e-9 ||M||_inf I) may pass only matrices whose
+    smallest eigenvalue is above 1e-9 of the largest (the check's definition), and must pass
+    the clearly definite ones (ratio 1e-7, 100x above the threshold times sqrt(n), the most
+    ||M||_inf can exceed the largest eigenvalue by); in between it may send the matrix on to
+    the eigenvalues. Random rotations of 7x7 spectra from 1e-12 to 1e-6."""
+    rng = np.random.default_rng(3)
+    for ratio in np.logspace(-12, -6, 25):
+        Q, _ = np.linalg.qr(rng.normal(size=(7, 7)))
+        eig = np.r_[ratio, rng.uniform(ratio, 1.0, 5), 1.0] * rng.uniform(0.1, 10.0)
+        M = (Q * eig) @ Q.T
+        M = 0.5 * (M + M.T)
+        exact = np.linalg.eigvalsh(M)
+        if _clearly_definite(M[None]):
+            assert exact[0] > 1e-9 * np.abs(exact).max(), ratio
+        if ratio >= 1e-7:
+            assert _clearly_definite(M[None]), ratio
+    assert not _clearly_definite(np.diag([1.0, -1e-3, 2.0])[None])
+    assert not _clearly_definite(np.full((1, 2, 2), np.nan))

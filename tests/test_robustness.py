@@ -46,10 +46,11 @@ def test_independent_recheck_agrees_and_does_not_share_the_coefficients(monkeypa
     assert independent["torque_rate"] == pytest.approx(sound["torque_rate"], abs=1e-5)
     evaluate = type(dyn).evaluate
 
-    def halved(self, s):  # the certificate's coefficients, wrong by a factor 2
-        co = evaluate(self, s)
+    def halved(self, s, rates=True):  # the certificate's coefficients, wrong by a factor 2
+        co = evaluate(self, s, rates)
         for k in ("A", "B", "Cg", "a", "b", "c", "d", "dq", "ddq", "dddq"):
-            setattr(co, k, 0.5 * getattr(co, k))
+            if getattr(co, k) is not None:
+                setattr(co, k, 0.5 * getattr(co, k))
         return co
 
     monkeypatch.setattr(type(dyn), "evaluate", halved)

@@ -26,7 +26,10 @@ compiled code depends on the robot alone:
 2. the robot stage, (q, q', q'', q''') -> A, B, Cg, a, b, c, d and the friction terms (and
    dr/ds = J q' and d2r/ds2 when the tool point is the forward kinematics'), every total
    s-derivative by the chain rule, dF/ds = F_q q' + F_q' q'' + F_q'' q''' (one forward
-   directional derivative), and M(q) for the model check. It holds no path data, so one
+   directional derivative), and M(q) for the model check; and its torque part alone (A, B,
+   Cg, the friction terms and the tool point's), for limits without rates (the PCTOM and its
+   certificate: a 7-axis arm's 9000 dense points 26 -> 6 ms, as the forward sweep for
+   a ... d is most of the stage's cost). It holds no path data, so one
    library of compiled C per robot (:mod:`spctom_casadi.solvers.compiled`; ~40x faster than
    the virtual machine on a 7-axis arm) serves every path, and ``compile="auto"`` starts
    its compile on the robot's first use (``first_use`` of
@@ -57,11 +60,14 @@ MEMO_GRIDS = 4  # grids remembered by PathDynamics.evaluate
 CHUNK = 1024  # points per mapped call of PathDynamics.evaluate (a power of two)
 FIELDS = ("q", "dq", "ddq", "dddq", "A", "B", "Cg", "a", "b", "c", "d", "Fc", "Fv", "dFv")
 PATH_FIELDS, ROBOT_FIELDS = FIELDS[:4], FIELDS[4:]  # what each stage gives (module docstring)
+RATE_FIELDS = ("a", "b", "c", "d")  # left out by the torque part of the robot stage
+TORQUE_FIELDS = tuple(f for f in ROBOT_FIELDS if f not in RATE_FIELDS)
 
 
 @dataclass
 class Coefficients:
-    """Path quantities on a grid of s: each field has shape (len(s), n)."""
+    """Path quantities on a grid of s: each field has shape (len(s), n); a ... d are None
+    when evaluated without the rate terms (``PathDynamics.evaluate(s, rates=False)``)."""
 
     s: np.ndarray
     q: np.ndarray
@@ -71,10 +77,10 @@ class Coefficients:
     A: np.ndarray
     B: np.ndarray
     Cg: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
-    d: np.ndarray
+    a: np.ndarray | None
+    b: np.ndarray | None
+    c: np.ndarray | None
+    d: np.ndarray | None
     Fc: np.ndarray | None = None  # planned Coulomb friction, coulomb sign(q') (None: zero)
     Fv: np.ndarray | None = None  # planned viscous friction, viscous q': torque Fv sd
     dFv: np.ndarray | None = None  # its s-derivative, viscous q''
@@ -91,7 +97,8 @@ class Coefficients:
 
     def slice(self, index) -> Coefficients:
         """The same quantities at the grid points ``index`` (a slice or an index array)."""
-        return Coefficients(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        return Coefficients(**{k: None if v is None else v[index] for k, v in values.items()})
 
     def torque(self, sd, sdd) -> np.ndarray:
         """T = A sdd + B sd^2 + Cg (2.37) (+ Fc + Fv sd, friction when planned with it)."""
@@ -101,6 +108,8 @@ class Coefficients:
     def torque_rate(self, sd, sdd, sddd) -> np.ndarray:
         """Tdot = a sddd + b sd sdd + c sd^3 + d sd (2.31) (+ Fv sdd + dFv sd^2, the viscous
         friction's rate; a Coulomb step where q' changes sign has no finite rate)."""
+        if self.a is None:
+            raise ValueError("these coefficients were evaluated without the rate terms a ... d")
         sd, sdd, sddd = (np.asarray(x)[:, None] for x in (sd, sdd, sddd))
         return (
             self.a * sddd
@@ -208,8 +217,8 @@ class PathDynamics:
         self.path_code = None  # a spline's path stage: numpy
         self._path_vm = self._path_stage_function(compile)
         functions, self.code = self._robot_stage(compile)
-        self._robot_stage, self._mass = _OnGrid(functions[0]), _OnGrid(functions[1])
-        self._memo: OrderedDict[int, Coefficients] = OrderedDict()
+        self._robot_stage, self._mass, self._torque_stage = (_OnGrid(f) for f in functions)
+        self._memo: OrderedDict[tuple[int, bool], Coefficients] = OrderedDict()
         self._check_joint_rates(max_joint_rate)
         check_model_on_path(self)
         if check_position_limits and robot.limits is not None and robot.limits.has_position:
@@ -253,17 +262,20 @@ class PathDynamics:
         return [q, dq, ddq, dddq, *self._robot_fields(q, dq, ddq, along_s)]
 
     def _robot_fields(
-        self, q: ca.SX, dq: ca.SX, ddq: ca.SX, total: Callable[[ca.SX], ca.SX]
+        self, q: ca.SX, dq: ca.SX, ddq: ca.SX, total: Callable[[ca.SX], ca.SX], rates=True
     ) -> list[ca.SX]:
-        """A, B, Cg, a, b, c, d (2.31-2.41) and the friction terms of :data:`ROBOT_FIELDS`,
-        from q, q', q''; ``total(F)`` is the total s-derivative of an expression F of them
-        (AD along s in :attr:`function`, the chain rule in the robot stage)."""
+        """A, B, Cg, a, b, c, d (2.31-2.41) and the friction terms of :data:`ROBOT_FIELDS`
+        (``rates=False``: those of :data:`TORQUE_FIELDS`), from q, q', q''; ``total(F)`` is
+        the total s-derivative of an expression F of them (AD along s in :attr:`function`,
+        the chain rule in the robot stage)."""
         n = self.n
         A, B, G = self._torque_terms(q, dq, ddq)
-        # the total s-derivatives, in one forward sweep for all three
-        dA, dB, dG = ca.vertsplit(total(ca.vertcat(A, B, G)), [0, n, 2 * n, 3 * n])
         fc, fv = self._friction()
         friction = [fc * ca.sign(dq), fv * dq, fv * ddq]
+        if not rates:
+            return [A, B, G, *friction]
+        # the total s-derivatives, in one forward sweep for all three
+        dA, dB, dG = ca.vertsplit(total(ca.vertcat(A, B, G)), [0, n, 2 * n, 3 * n])
         return [A, B, G, A, dA + 2 * B, dB, dG, *friction]
 
     def _torque_terms(self, q: ca.SX, dq: ca.SX, ddq: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -349,25 +361,26 @@ class PathDynamics:
     def _robot_stage_functions(self) -> list[ca.Function]:
         """The robot stage (module docstring): [q; q'; q''; q'''] -> the stacked
         :data:`ROBOT_FIELDS` (then dr/ds = J q' and d2r/ds2 when the tool point is fk(q)),
-        and q -> vec M(q). Of the robot alone: the same Functions on every path."""
+        q -> vec M(q), and the stage's torque part (:data:`TORQUE_FIELDS`, then the tool
+        point's). Of the robot alone: the same Functions on every path."""
         q, dq, ddq, dddq = (ca.SX.sym(name, self.n) for name in PATH_FIELDS)
         state, rate = ca.vertcat(q, dq, ddq), ca.vertcat(dq, ddq, dddq)
 
         def total(F: ca.SX) -> ca.SX:  # the chain rule along s, one directional derivative
             return ca.jtimes(F, state, rate)
 
-        out = self._robot_fields(q, dq, ddq, total)
+        tool = []
         if self._tool_source == "fk":
             dr = total(self.robot.fk_fun(q))
-            out += [dr, total(dr)]
-        stage = ca.Function(
-            "robot_stage",
-            [ca.vertcat(q, dq, ddq, dddq)],
-            [ca.densify(ca.vertcat(*out))],
-            {"cse": True},
-        )
+            tool = [dr, total(dr)]
+
+        def stage(name: str, rates: bool) -> ca.Function:
+            out = self._robot_fields(q, dq, ddq, total, rates) + tool
+            x = ca.vertcat(q, dq, ddq, dddq)
+            return ca.Function(name, [x], [ca.densify(ca.vertcat(*out))], {"cse": True})
+
         mass = ca.Function("robot_mass", [q], [ca.densify(ca.vec(self.robot.M_fun(q)))])
-        return [stage, mass]
+        return [stage("robot_stage", True), mass, stage("robot_torque", False)]
 
     def _friction(self) -> tuple[ca.DM, ca.DM]:
         if not self.plan_friction:
@@ -412,13 +425,15 @@ class PathDynamics:
         where = f"{self.path.source}: path {self.path.name!r} on robot {self.robot.name!r}"
         check_positions(self.robot.limits, grid, q, where)
 
-    def evaluate(self, s_grid) -> Coefficients:
+    def evaluate(self, s_grid, rates: bool = True) -> Coefficients:
         """Every path quantity on the grid ``s_grid``: the path stage, then the robot stage
-        (module docstring), each one mapped call per chunk.
+        (module docstring), each one mapped call per chunk; ``rates=False``: without the
+        rate terms a ... d (None), by the robot stage's torque part (what limits without
+        rates need, at a quarter of the cost on a URDF arm).
 
         The last few grids are remembered (their arrays are read-only): a solver that plans
         and certifies on the same s-grids again (the PCTOM, for any limits) evaluates them
-        once per path.
+        once per path. A grid remembered with the rate terms serves a call without them.
         """
         s_grid = np.array(s_grid, dtype=float).ravel()  # a copy: it is kept read-only
         if s_grid.size == 0:
@@ -426,12 +441,13 @@ class PathDynamics:
         if s_grid.min() < -1e-12 or s_grid.max() > 1 + 1e-12:
             raise ValueError("s must lie in [0, 1]")
         key = hash(s_grid.tobytes())
-        hit = self._memo.get(key)
-        if hit is not None and np.array_equal(hit.s, s_grid):
-            self._memo.move_to_end(key)
-            return hit
-        co = self._evaluate(s_grid)
-        self._memo[key] = co
+        for level in (True,) if rates else (True, False):
+            hit = self._memo.get((key, level))
+            if hit is not None and np.array_equal(hit.s, s_grid):
+                self._memo.move_to_end((key, level))
+                return hit
+        co = self._evaluate(s_grid, rates)
+        self._memo[(key, rates)] = co
         if len(self._memo) > MEMO_GRIDS:
             self._memo.popitem(last=False)
         return co
@@ -446,19 +462,21 @@ class PathDynamics:
         joints = self.path.derivatives_on(s_grid)  # (4, len(s), n): to rows of 4n
         return joints.transpose(1, 0, 2).reshape(s_grid.size, n4), vm
 
-    def _evaluate(self, s_grid: np.ndarray) -> Coefficients:
+    def _evaluate(self, s_grid: np.ndarray, rates: bool = True) -> Coefficients:
         N, n = s_grid.size, self.n
+        names = ROBOT_FIELDS if rates else TORQUE_FIELDS
         joints, tool = self._path_stage(s_grid)
-        robot = self._robot_stage(joints)  # the fields of ROBOT_FIELDS, then fk's dr, ddr
+        # the fields of `names`, then fk's dr, ddr
+        robot = (self._robot_stage if rates else self._torque_stage)(joints)
         if self._tool_source == "fk":
-            tool = robot[:, len(ROBOT_FIELDS) * n :]
+            tool = robot[:, len(names) * n :]
         elif tool is None:
             tool = np.zeros((N, 6))
         for array in (s_grid, joints, robot, tool):  # before the views: they inherit it
             array.flags.writeable = False
         arrays = dict(zip(PATH_FIELDS, joints.reshape(N, 4, n).transpose(1, 0, 2), strict=True))
-        per_field = robot[:, : len(ROBOT_FIELDS) * n].reshape(N, len(ROBOT_FIELDS), n)
-        arrays |= {k: per_field[:, i] for i, k in enumerate(ROBOT_FIELDS)}
+        per_field = robot[:, : len(names) * n].reshape(N, len(names), n)
+        arrays |= dict.fromkeys(RATE_FIELDS) | {k: per_field[:, i] for i, k in enumerate(names)}
         return Coefficients(s=s_grid, dr=tool[:, :3], ddr=tool[:, 3:], **arrays)
 
     def mass_matrix(self, s_grid) -> np.ndarray:
@@ -475,7 +493,7 @@ def check_model_on_path(dyn: PathDynamics, grid: np.ndarray | None = None) -> No
     """M(q(s)) must be positive definite along the path (B-1: the kinetic energy qd' M qd /
     2 is positive for every qd != 0) and every coefficient a number; a wrong sign or entry in
     a model file is otherwise planned on. Checked by the eigenvalues of M on a grid of s
-    (2001 points by default).
+    (2001 points by default): the smallest above 1e-9 of the largest magnitude.
     """
     grid = np.linspace(0.0, 1.0, 2001) if grid is None else np.asarray(grid, float)
     rob, co = dyn.robot, dyn.evaluate(grid)
@@ -488,7 +506,10 @@ def check_model_on_path(dyn: PathDynamics, grid: np.ndarray | None = None) -> No
                 "there?"
             )
     mats = dyn.mass_matrix(grid)
-    eig = np.linalg.eigvalsh(0.5 * (mats + np.swapaxes(mats, 1, 2)))
+    mats = 0.5 * (mats + np.swapaxes(mats, 1, 2))
+    if _clearly_definite(mats):
+        return
+    eig = np.linalg.eigvalsh(mats)
     # relative to the largest: a singular M (an eigenvalue at rounding level) is refused too
     bad = np.flatnonzero(~(eig[:, 0] > 1e-9 * np.abs(eig).max(axis=1)))
     if bad.size:
@@ -498,3 +519,17 @@ def check_model_on_path(dyn: PathDynamics, grid: np.ndarray | None = None) -> No
             f"on path {dyn.path.name!r} at s = {grid[k]:.4f} (smallest eigenvalue "
             f"{eig[k, 0]:.4g}): a wrong sign or entry in M?"
         )
+
+
+def _clearly_definite(mats: np.ndarray) -> bool:
+    """True when every symmetric matrix of ``mats`` passes :func:`check_model_on_path`'s
+    test by a Cholesky factorization of M - eps I, eps = 1e-9 ||M||_inf: it exists only if
+    the smallest eigenvalue exceeds eps, which is at least 1e-9 of the largest magnitude
+    (||M||_inf bounds it). Six times cheaper than the eigenvalues (a 7-axis arm, 2001
+    points); False sends the check to the eigenvalues, which decide and name the place."""
+    eps = 1e-9 * np.abs(mats).sum(axis=2).max(axis=1)
+    try:
+        chol = np.linalg.cholesky(mats - eps[:, None, None] * np.eye(mats.shape[1]))
+    except np.linalg.LinAlgError:
+        return False
+    return bool(np.all(np.isfinite(chol)))

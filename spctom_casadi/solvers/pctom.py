@@ -248,7 +248,7 @@ def solve_pctom(
     check_states(start, end)
     if end.free_s:
         raise ValueError("the PCTOM plans to a given end s: plan a stop with method 'ipopt'")
-    co = dynamics.evaluate(np.linspace(start.s, end.s, int(intervals) + 1))
+    co = dynamics.evaluate(np.linspace(start.s, end.s, int(intervals) + 1), rates=False)
 
     def plan(margin: float) -> Trajectory:
         traj = plan_pctom(dynamics, co, limits, margin, start, end)
@@ -358,7 +358,7 @@ def pctom_stop(
         raise ValueError(f"the start state {start} is at rest already: nothing to stop")
 
     def stops(s_stop: float) -> bool:
-        co = dynamics.evaluate(np.linspace(start.s, s_stop, intervals + 1))
+        co = dynamics.evaluate(np.linspace(start.s, s_stop, intervals + 1), rates=False)
         try:
             plan_pctom(dynamics, co, limits.without_rates(), 0.0, start, State(s_stop))
         except PlanningError as err:
@@ -391,7 +391,7 @@ class PctomTrajectory(Trajectory):
     the same path (other limits, a back-off) evaluates no coefficient again.
     """
 
-    def dense(self, per_interval: int = DENSE_PER_INTERVAL):
+    def dense(self, per_interval: int = DENSE_PER_INTERVAL, rates: bool = True):
         N = self.t.size - 1
         frac = np.linspace(0.0, 1.0, per_interval + 1)
         i = np.repeat(np.arange(N), frac.size)
@@ -400,7 +400,7 @@ class PctomTrajectory(Trajectory):
         sd = np.sqrt(np.maximum(self.sd[i] ** 2 + 2 * self.sdd[i] * ds, 0.0))
         with np.errstate(invalid="ignore", divide="ignore"):
             tau = np.where(ds > 0, 2 * ds / (self.sd[i] + sd), 0.0)
-        return self._samples(self.t[i] + tau, s, sd, self.sdd[i], np.zeros_like(s))
+        return self._samples(self.t[i] + tau, s, sd, self.sdd[i], np.zeros_like(s), rates)
 
 
 def _labels(k, l0, h0, x, u, rtol: float = 1e-6) -> np.ndarray:
