@@ -6,11 +6,13 @@ The elbow on the parabolic path, medium limits plus a tool-speed limit of 80 % o
 plan's own peak tool speed (so that the plan rides it); at each fraction of the motion time
 the plan is re-planned (:func:`spctom_casadi.online.replan`, 20 ms latency) with the tool
 speed scaled, and the direct solve from the state there (the plan's tail as the guess) is
-tried alone too. Prints one row per (time, scale): the re-plan's status and motion time.
-Measured 2026-12-21: every scale above 1 re-plans, every scale below 1 from t = 0.24 s on
-fails with Ipopt's local infeasibility, although the PCTOM from the same states within the
-same lower limits exists (so a motion within them does) and so does the Ipopt plan from
-rest: the open defect of docs/online.md, "Known limits".
+tried alone too. Prints one row per (time, scale): the re-plan's motion time, its latency
+and its route (a slow-down or a stop within the limits in force before the plan within the
+new ones).
+Measured 2026-12-21 (t = 0.26 ... 2.33 s, scales 1.01 ... 0.4): every re-plan is planned
+and certified. The direct solve from the state fails for most scales below 1 (Ipopt's local
+infeasibility), where the PCTOM from the same states within the same limits exists; there
+the re-plan slows down or stops first, which costs 0.4-13 s of planning.
 """
 
 from __future__ import annotations
@@ -57,7 +59,16 @@ def _try(call, *args, **kwargs) -> str:
         traj = call(*args, **kwargs)
     except PlanningError as err:
         return f"{err.status.value}: {str(err)[-60:]}"
-    return f"T {traj.motion_time:.4f} s ({time.perf_counter() - t0:.2f} s)"
+    seconds = time.perf_counter() - t0
+    return f"T {traj.motion_time:.4f} s ({seconds:.2f} s{_route(traj)})"
+
+
+def _route(traj) -> str:
+    """How a re-plan got there: straight on, or through a slow-down or a stop first."""
+    parts = getattr(traj, "parts", None)
+    if parts is None or len(parts) == 2:
+        return ""
+    return ", a stop first" if parts[1].end.sd == 0.0 else ", a slow-down first"
 
 
 if __name__ == "__main__":

@@ -26,6 +26,15 @@ Decisions:
   reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
   tried): refused with the state, the limits and the solver's status.
 - The old plan's rest (from t_j) is the new plan's initial guess for Ipopt.
+- Lowered speed limits (an override): tried directly; where that fails (or the state itself
+  is too fast for them), a slow-down within the limits in force first, then the plan
+  within the new ones; where no slow-down is found either, the fastest stop on the path
+  within the limits in force, then the plan from rest within the new ones. A stop is
+  always a motion there (the old plan's rest is one, to rest at s = 1), and from rest every
+  plan exists that exists at all, so an override is then planned, certified, instead of
+  refused: on the elbow's parabola riding its torque-rate and tool-speed limits, Ipopt
+  found no direct plan and no slow-down from most states even for a 1 % lower tool speed
+  (``benchmarks/override_sweep.py``).
 - A start state that breaks the new limits, or that no motion within them can bring to the
   end state, is refused by the solver with its status (INFEASIBLE for the PCTOM's bound,
   Ipopt's infeasibility otherwise): never planned over a limit.
@@ -96,7 +105,13 @@ def replan(
         except PlanningError:
             if not slows:
                 raise
-    return solve_from(splice(head, _slow_down(plan.dynamics, head, old, limits, options)))
+    try:
+        transition = _slow_down(plan.dynamics, head, old, limits, options)
+    except PlanningError:
+        if goal.free_s:  # the goal is a stop: the new limits' plan would be one too
+            raise
+        transition = _halt(plan.dynamics, head, old, rest, options)
+    return solve_from(splice(head, transition))
 
 
 def stop(plan: Trajectory, t: float, *, latency: float = 0.0, s_max: float = 1.0, **options):
@@ -300,6 +315,25 @@ def velocity_room(dynamics: PathDynamics, limits: Limits, s: float) -> float:
         return np.inf
     speed = Rows(tuple(c[:, keep] for c in rows.coeffs), rows.lo[keep], rows.hi[keep], ())
     return float(curves.vlc_rows(speed)[0])
+
+
+def _halt(
+    dyn: PathDynamics, head: Trajectory, old: Limits, rest: Trajectory, options: dict
+) -> Trajectory:
+    """The transition when no slow-down is found: the fastest stop on the path from
+    ``head``'s end state within the limits in force (``old``; the old plan's ``rest`` as the
+    start, itself a stop at s = 1)."""
+    try:
+        return solvers.solve(
+            "ipopt", dyn, old, start=head.end, end=stop_at(1.0), guess=rest, **options
+        )
+    except PlanningError as err:
+        raise PlanningError(
+            err.status,
+            f"no slow-down and no stop from {head.end} within limits {old.name!r} "
+            f"before the new ones: {err}",
+            err.info,
+        ) from err
 
 
 def _lowers_speed(new: Limits, old: Limits) -> bool:

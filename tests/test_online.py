@@ -276,3 +276,70 @@ def test_a_lower_speed_limit_mid_motion_slows_down_first():
     for t_join in spliced.joins:
         left, right = _join_values(spliced, float(t_join))
         np.testing.assert_allclose(left, right, atol=1e-9 * max(1.0, np.abs(left).max()))
+
+
+@pytest.fixture(scope="module")
+def tool_speed_plan(elbow):
+    """The elbow's parabola with a tool-speed limit at 80 % of the plan's own peak (so that
+    the plan rides it along with its torque-rate limits), N = 100."""
+    from dataclasses import replace
+
+    dyn, medium = elbow
+    peak = solvers.solve("ipopt", dyn, medium, intervals=100).dense().tool_speed.max()
+    limits = replace(medium, tool_speed_max=0.8 * peak, name="tool speed 80 %")
+    return solvers.solve("ipopt", dyn, limits, intervals=100)
+
+
+def _override(plan, scale: float):
+    from dataclasses import replace
+
+    lim = plan.limits
+    return replace(lim, tool_speed_max=scale * lim.tool_speed_max, name=f"override {scale:.0%}")
+
+
+def _assert_overridden(spliced, plan, new):
+    """Certified as one motion, the last part within the new limits, q, qd, qdd continuous
+    to 1e-9 at every join (the tolerance of the splice test above)."""
+    assert spliced.check_result.within_limits and not spliced.check_result.defects
+    assert spliced.parts[-1].limits is new and spliced.parts[0].limits is plan.limits
+    assert spliced.parts[-1].check().ratios["tool_speed"] <= 1 + 1e-3
+    for t_join in spliced.joins:
+        left, right = _join_values(spliced, float(t_join))
+        np.testing.assert_allclose(left, right, atol=1e-9 * max(1.0, np.abs(left).max()))
+
+
+def test_an_override_with_no_slow_down_found_stops_then_restarts(monkeypatch, tool_speed_plan):
+    """Where neither the direct plan nor a slow-down is found, the re-plan stops on the path
+    within the limits in force and plans from rest within the new ones: three parts, the
+    middle one ending at rest, certified as one motion. The two failures are forced here
+    (a solver that happens to find either on another machine would skip the fallback)."""
+    plan = tool_speed_plan
+    new = _override(plan, 0.7)
+    real = solvers.solve
+
+    def direct_fails(method, dyn, limits, *, start=None, end=None, **kw):
+        if start is not None and start.sd > 0 and end is not None and not end.free_s:
+            raise PlanningError(Status.INFEASIBLE, "forced: no direct plan")
+        return real(method, dyn, limits, start=start, end=end, **kw)
+
+    def no_slow_down(*args):
+        raise PlanningError(Status.INFEASIBLE, "forced: no slow-down")
+
+    monkeypatch.setattr(online.solvers, "solve", direct_fails)
+    monkeypatch.setattr(online, "_slow_down", no_slow_down)
+    spliced = online.replan(plan, 0.3 * plan.motion_time, new, latency=0.02)
+    head, halt, rest = spliced.parts
+    assert halt.limits is plan.limits and halt.end.sd == 0.0 and halt.end.s < 1.0
+    assert rest.start.sd == 0.0 and rest.start.s == pytest.approx(halt.end.s, abs=1e-12)
+    _assert_overridden(spliced, plan, new)
+
+
+def test_a_lowered_tool_speed_mid_motion_is_planned_not_refused(tool_speed_plan):
+    """A 70 % tool speed from the state at 0.3 T + 20 ms, where Ipopt finds neither a direct
+    plan nor a slow-down on this machine (benchmarks/override_sweep.py): planned and
+    certified, by whichever route the solver finds."""
+    plan = tool_speed_plan
+    new = _override(plan, 0.7)
+    spliced = online.replan(plan, 0.3 * plan.motion_time, new, latency=0.02)
+    _assert_overridden(spliced, plan, new)
+    assert spliced.motion_time > plan.motion_time  # 70 % of a limit the plan rides
