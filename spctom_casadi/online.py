@@ -61,6 +61,10 @@ SLOW_DOWN_MARGIN = 0.1  # the slow-down ends 10 % below the new velocity room, s
 SLOW_DOWN_ROUNDS = 3  # re-aims of its end speed at the s where it ends
 SLOW_DOWN_INTERVALS = 40  # a slow-down is short (the UR5's 0.5 -> 0.2 m/s: 42 ms): a grid
 # of the plan's size made its steps 0.2 ms and Ipopt's solve 5 s
+# Ipopt's iterations for a try with a route to fall back on (the direct re-plan and the
+# slow-down of a lowered speed limit): the elbow's tries that succeed take 20-60, those
+# that fail ran up to 1000+ (12.7 s) before Ipopt called them infeasible
+TRY_ITERATIONS = 150
 
 
 def replan(
@@ -83,7 +87,7 @@ def replan(
     old = _parts(plan)[-1].limits
     goal = end or plan.end
 
-    def solve_from(head: Trajectory, **guess) -> SplicedTrajectory:
+    def solve_from(head: Trajectory, options: dict, **guess) -> SplicedTrajectory:
         try:
             new = solvers.solve(
                 method, plan.dynamics, limits, start=head.end, end=goal, **guess, **options
@@ -101,17 +105,13 @@ def replan(
     too_fast = head.end.sd > velocity_room(plan.dynamics, limits, head.end.s)
     if not (slows and too_fast):  # else no plan can start there within the new limits
         try:
-            return solve_from(head, **({"guess": rest} if method == "ipopt" else {}))
+            guess = {"guess": rest} if method == "ipopt" else {}
+            return solve_from(head, _tries(options) if slows else options, **guess)
         except PlanningError:
             if not slows:
                 raise
-    try:
-        transition = _slow_down(plan.dynamics, head, old, limits, options)
-    except PlanningError:
-        if goal.free_s:  # the goal is a stop: the new limits' plan would be one too
-            raise
-        transition = _halt(plan.dynamics, head, old, rest, options)
-    return solve_from(splice(head, transition))
+    transition = _transition(plan.dynamics, head, rest, old, limits, goal, options)
+    return solve_from(splice(head, transition), options)
 
 
 def stop(plan: Trajectory, t: float, *, latency: float = 0.0, s_max: float = 1.0, **options):
@@ -315,6 +315,25 @@ def velocity_room(dynamics: PathDynamics, limits: Limits, s: float) -> float:
         return np.inf
     speed = Rows(tuple(c[:, keep] for c in rows.coeffs), rows.lo[keep], rows.hi[keep], ())
     return float(curves.vlc_rows(speed)[0])
+
+
+def _tries(options: dict) -> dict:
+    """``options`` for a try with a route to fall back on: Ipopt's iterations capped at
+    :data:`TRY_ITERATIONS` unless the caller set them."""
+    return options | {
+        "ipopt_options": {"ipopt.max_iter": TRY_ITERATIONS} | options.get("ipopt_options", {})
+    }
+
+
+def _transition(dyn, head, rest, old: Limits, limits: Limits, goal: State, options: dict):
+    """The transition to lowered speed limits within the limits in force (``old``): the
+    slow-down, else the fastest stop on the path (module docstring)."""
+    try:
+        return _slow_down(dyn, head, old, limits, _tries(options))
+    except PlanningError:
+        if goal.free_s:  # the goal is a stop: the new limits' plan would be one too
+            raise
+        return _halt(dyn, head, old, rest, options)
 
 
 def _halt(

@@ -343,3 +343,11 @@ def test_a_lowered_tool_speed_mid_motion_is_planned_not_refused(tool_speed_plan)
     spliced = online.replan(plan, 0.3 * plan.motion_time, new, latency=0.02)
     _assert_overridden(spliced, plan, new)
     assert spliced.motion_time > plan.motion_time  # 70 % of a limit the plan rides
+
+
+def test_a_capped_try_keeps_the_callers_own_ipopt_options():
+    """The tries with a route to fall back on get Ipopt's iteration cap only where the caller
+    set none: a caller's max_iter (or any other Ipopt option) wins."""
+    assert online._tries({})["ipopt_options"] == {"ipopt.max_iter": online.TRY_ITERATIONS}
+    given = {"intervals": 50, "ipopt_options": {"ipopt.max_iter": 9, "ipopt.tol": 1e-6}}
+    assert online._tries(given) == given
