@@ -1,4 +1,4 @@
-"""Re-plan latency: a plan being executed, re-planned from its state 20 ms ahead.
+"""Re-plan latency: a plan being executed, re-planned from its first node 20 ms or more ahead.
 
     pip install -e ".[bench]"          # example-robot-data, for the UR5
     python benchmarks/bench_replan.py [--times 0.1,0.3,0.5,0.7,0.9] [--repeat 3]

@@ -15,13 +15,17 @@ Decisions:
   against the part's own limits (a re-plan may change them: a payload picked up, a speed
   override) plus the motion check of the whole, which asks s, sd and sdd to join at every
   node, the join included.
-- A new plan's default grid is the plan's own interval count N (its last part's; at least
-  :data:`MIN_INTERVALS`) over what is left, a finer step than the plan's: every re-plan of a
-  plan then solves one shared NLP (its states are node bounds). On the old step itself a
-  re-plan at a node reproduces the rest of the plan (the principle of optimality on the same
-  grid: 1e-8 measured), but from a state inside an interval the shifted grid measured up to
-  20 % slower on the elbow (2.917 against 2.452 s from t = 0.5 s, N = 100): a
-  discretization artifact, gone on the default grid (2.4504 s, 19 iterations).
+- An Ipopt re-plan joins by default at the first node of the plan (its last part) at or
+  after t + latency, at most one step later (the elbow's 200 intervals: 12 ms), and plans
+  on the plan's own remaining intervals, starting from its solution and multipliers there
+  (:meth:`~spctom_casadi.solvers.transcription.Transcription.warm_from`): with the same
+  limits Ipopt only confirms the rest of the plan (the principle of optimality on the same
+  grid; 2-5 iterations), with others it starts next to the answer. A stop starts cold from
+  the plan's rest on that grid (the warm start measured slower). Where fewer than
+  :data:`MIN_INTERVALS` intervals are left, or ``intervals`` is given, the join is t +
+  latency itself and the grid the plan's N over what is left (from a state inside an
+  interval, the plan's own step measured up to 20 % slower on the elbow: 2.917 against
+  2.452 s from t = 0.5 s, N = 100; N over the rest: 2.4504 s).
 - A time-optimal plan rides its limits, so from its state a tighter limit is often out of
   reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
   tried): refused with the state, the limits and the solver's status.
@@ -81,11 +85,13 @@ def replan(
     (default: the plan's own end) within ``limits`` (default: the plan's), certified as one
     motion. ``options`` go to :func:`spctom_casadi.solvers.solve`."""
     t_join = _join_time(plan, t, latency)
-    head, rest = plan.before(t_join), plan.after(t_join)
     limits = plan.limits if limits is None else limits
-    options.setdefault("intervals", max(MIN_INTERVALS, _parts(plan)[-1].t.size - 1))
-    old = _parts(plan)[-1].limits
     goal = end or plan.end
+    warm = None
+    if method == "ipopt" and "intervals" not in options:
+        t_join, options["intervals"], warm = _on_the_grid(plan, t_join, goal)
+    head, rest = plan.before(t_join), plan.after(t_join)
+    old = _parts(plan)[-1].limits
 
     def solve_from(head: Trajectory, options: dict, **guess) -> SplicedTrajectory:
         try:
@@ -105,7 +111,7 @@ def replan(
     too_fast = head.end.sd > velocity_room(plan.dynamics, limits, head.end.s)
     if not (slows and too_fast):  # else no plan can start there within the new limits
         try:
-            guess = {"guess": rest} if method == "ipopt" else {}
+            guess = {"guess": rest, "warm": warm} if method == "ipopt" else {}
             return solve_from(head, _tries(options) if slows else options, **guess)
         except PlanningError:
             if not slows:
@@ -134,8 +140,12 @@ def _parts(traj: Trajectory) -> list[Trajectory]:
 
 
 def _moved(traj: Trajectory, t0: float) -> Trajectory:
-    """The same motion starting at time t0 (unchecked: its check is redone where it goes)."""
-    return replace(traj, t=traj.t - traj.t[0] + t0, check_result=None)
+    """The same motion starting at time t0 (unchecked: its check is redone where it goes),
+    with its solver's warm start (times are not in it)."""
+    moved = replace(traj, t=traj.t - traj.t[0] + t0, check_result=None)
+    if getattr(traj, "warm_start", None) is not None:
+        moved.warm_start = traj.warm_start
+    return moved
 
 
 class SplicedTrajectory(Trajectory):
@@ -315,6 +325,22 @@ def velocity_room(dynamics: PathDynamics, limits: Limits, s: float) -> float:
         return np.inf
     speed = Rows(tuple(c[:, keep] for c in rows.coeffs), rows.lo[keep], rows.hi[keep], ())
     return float(curves.vlc_rows(speed)[0])
+
+
+def _on_the_grid(plan: Trajectory, t_join: float, goal: State) -> tuple[float, int, tuple | None]:
+    """The default join and grid of an Ipopt re-plan: the first node of the plan's last part
+    at or after ``t_join`` and its intervals from there (at least MIN_INTERVALS left), with
+    that part's solution and multipliers as the warm start (a stop: none; its optimum is far
+    from the rest of the plan, and the warm start measured slower there); without such a
+    node, ``t_join`` and the part's own N over what is left."""
+    last = _parts(plan)[-1]
+    N = last.t.size - 1
+    k = int(np.searchsorted(last.t, t_join, side="left"))
+    if not 0 < k <= N - MIN_INTERVALS:
+        return t_join, max(MIN_INTERVALS, N), None
+    warm_start = getattr(last, "warm_start", None)
+    warm = None if warm_start is None or goal.free_s else (warm_start, k)
+    return float(last.t[k]), N - k, warm
 
 
 def _tries(options: dict) -> dict:

@@ -107,7 +107,9 @@ def test_a_splice_is_continuous_and_certified(elbow, ipopt_plan):
     softer = limits.scale_jerk(1.2)
     spliced = online.replan(ipopt_plan, 0.5, softer, latency=0.02)
     t_join = float(spliced.joins[0])
-    assert t_join == pytest.approx(0.52)
+    # the first node of the plan at or after t + latency (the default join: docs/online.md)
+    assert t_join == ipopt_plan.t[np.searchsorted(ipopt_plan.t, 0.52)]
+    assert 0.52 <= t_join < 0.52 + np.diff(ipopt_plan.t).max()
     left, right = _join_values(spliced, t_join)
     np.testing.assert_allclose(left, right, rtol=0, atol=1e-9 * max(1.0, np.abs(left).max()))
     head, new = spliced.parts
@@ -351,3 +353,32 @@ def test_a_capped_try_keeps_the_callers_own_ipopt_options():
     assert online._tries({})["ipopt_options"] == {"ipopt.max_iter": online.TRY_ITERATIONS}
     given = {"intervals": 50, "ipopt_options": {"ipopt.max_iter": 9, "ipopt.tol": 1e-6}}
     assert online._tries(given) == given
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.2])
+def test_a_warm_re_plan_on_the_plan_s_grid_equals_the_cold_one(elbow, ipopt_plan, scale):
+    """The default re-plan joins at a node and starts from the plan's own solution and
+    multipliers on its remaining intervals; the same NLP solved cold from the plan's rest
+    (the same grid, state and limits) must reach the same optimum: the two motion times
+    agree to SAME_OPTIMUM (1e-5, two solves of one NLP from different starts). With the
+    same limits both reproduce the rest of the plan (the principle of optimality on the same
+    grid, to the same 1e-5)."""
+    from spctom_casadi.solvers.transcription import SAME_OPTIMUM
+
+    dyn, limits = elbow
+    new = limits.scale_jerk(scale)
+    spliced = online.replan(ipopt_plan, 1.0, new, latency=0.02)
+    head, warm = spliced.parts
+    assert warm.info.guess == "warm start"
+    k = int(np.searchsorted(ipopt_plan.t, head.t[-1]))
+    cold = solvers.solve(
+        "ipopt", dyn, new, start=head.end, intervals=ipopt_plan.t.size - 1 - k,
+        guess=ipopt_plan.after(head.t[-1]),
+    )  # fmt: skip
+    assert warm.motion_time == pytest.approx(cold.motion_time, rel=SAME_OPTIMUM)
+    if scale == 1.0:
+        assert spliced.motion_time == pytest.approx(ipopt_plan.motion_time, rel=SAME_OPTIMUM)
+        # started at the optimum with its own multipliers, Ipopt only confirms it (measured 2-5
+        # iterations; cold from the rest 18-39): a start whose multipliers sit on the wrong
+        # rows or intervals is not one
+        assert warm.info.ipopt_iterations <= 10

@@ -1,5 +1,6 @@
 """The UR5 weld line re-planned in motion: a speed override 100 % -> 40 % at 0.3 s, back to
-100 % at 0.6 s, then a stop requested at 0.8 s, each re-planned from the state 20 ms ahead.
+100 % at 0.6 s, then a stop requested at 0.8 s, each re-planned from the first node of the plan
+20 ms or more ahead.
 
     pip install . example-robot-data
     python docs/examples/ur5_online.py [--plot ur5_online.png]
@@ -30,7 +31,7 @@ UR5 = (
     Path(sysconfig.get_paths()["purelib"])
     / "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
 )
-LATENCY = 0.02  # s: the state 20 ms ahead is where the new plan takes over
+LATENCY = 0.02  # s: the new plan takes over at the first node this far ahead or more
 EVENTS = ((0.3, "override", 0.4), (0.6, "override", 1.0), (0.8, "stop", None))
 RATE_HZ = 1000
 

@@ -153,6 +153,19 @@ class IpoptInfo(SolverInfo):
     nlp_code: str = ""  # which code evaluated the NLP: compiled C or the CasADi VM
 
 
+class WarmStart(NamedTuple):
+    """What a solve leaves for a re-plan of its rest on the same grid (:meth:`Transcription.
+    warm_from`): the solution, its multipliers and interval margins, the limits they were
+    for, and the NLP's shape."""
+
+    w: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    local: np.ndarray
+    limits: Limits
+    shape: tuple
+
+
 class NlpSymbols(NamedTuple):
     """The NLP's symbols: decision vector w, parameters p, constraints g(w, p) (for
     derivative checks of the built problem)."""
@@ -675,7 +688,43 @@ class Transcription:
             plan, max_backoffs=max_backoffs, tolerance=tolerance, progress=progress
         )
         self.last_solution, self._local = w0.copy(), (bounds, local)
+        lam_x, lam_g = (np.asarray(v).ravel() for v in self._multipliers)
+        traj.warm_start = WarmStart(w0.copy(), lam_x, lam_g, local.copy(), limits, self._warm_shape)
         return traj
+
+    @property
+    def _warm_shape(self) -> tuple:
+        return (self.N, self.kinds, self.control, self.between, self.points, self._r)
+
+    def warm_from(self, warm: WarmStart, k: int) -> bool:
+        """Start the next solve without a guess from ``warm`` (a solve of this NLP's shape
+        on N + k intervals) restricted to its intervals k, k + 1, ...: the solution, its
+        multipliers (every block of w and g is interval-major, so the rest of each block is
+        its slice) and interval margins. False, and nothing set, when the shapes differ."""
+        N_old, *rest = warm.shape
+        if N_old != self.N + k or tuple(rest) != self._warm_shape[1:]:
+            return False
+        self.last_solution = _rest_of_w(warm.w, self.layout, k)
+        lam_x = _rest_of_w(warm.lam_x, self.layout, k)
+        self._multipliers = (lam_x, self._rest_of_g(warm.lam_g, N_old, k))
+        self._local = (self.parameters(warm.limits, 0.0), warm.local[k:].copy())
+        return True
+
+    def _rest_of_g(self, lam_g: np.ndarray, N_old: int, k: int) -> np.ndarray:
+        """The rows of intervals k, k + 1, ... of g on N_old intervals (the defects, the
+        steps' equalities, the second- and third-order rows, the last node's rows)."""
+        nx, r2 = self.layout.nx, self._r[0]
+        nd_old = (nx + 1) * N_old - 1
+        second = N_old * r2 * (self.points - 1)
+        b2, b3 = second // N_old, (len(lam_g) - nd_old - second - self._end_rows) // N_old
+        defects, steps = lam_g[: nx * N_old], lam_g[nx * N_old : nd_old]
+        rows2, rows3 = lam_g[nd_old : nd_old + second], lam_g[nd_old + second :]
+        return np.concatenate([defects[nx * k :], steps[k:], rows2[b2 * k :], rows3[b3 * k :]])
+
+    @property
+    def _end_rows(self) -> int:
+        """The third-order rows of the last node alone (the linear form's)."""
+        return self._r[1] if self.control == "linear" else 0
 
     def _start(self, guess: Trajectory | None) -> np.ndarray:
         if guess is not None:
@@ -737,6 +786,14 @@ class Transcription:
             start=start,
             end=end,
         )
+
+
+def _rest_of_w(w: np.ndarray, layout: _Layout, k: int) -> np.ndarray:
+    """Steps, states and controls of intervals k, k + 1, ... of a decision vector on
+    layout.N + k intervals (nodes k ... N: node-major states)."""
+    N, nx = layout.N + k, layout.nx
+    steps, states, controls = w[:N], w[N : N + nx * (N + 1)], w[N + nx * (N + 1) :]
+    return np.concatenate([steps[k:], states[nx * k :], controls[k:]])
 
 
 def _local_margins(local: np.ndarray, margin: float, ratios: np.ndarray, tolerance: float):
@@ -841,6 +898,7 @@ def solve_ipopt(
     max_intervals: int = 3200,
     start: State = REST_START,
     end: State = REST_END,
+    warm: tuple[WarmStart, int] | None = None,
     **options,
 ) -> Trajectory:
     """Time-optimal SPCTOM by direct transcription, certified; with ``refine_tol``, the grid
@@ -849,16 +907,21 @@ def solve_ipopt(
     :meth:`Transcription.solve`, ``options`` to :class:`Transcription` (e.g. ``control=
     "constant"`` for the design card's piecewise-constant pseudo-jerk). ``info.mesh`` lists
     (N, T) of every solve. ``start``, ``end``: the boundary states (:mod:`.states`; rest at
-    s = 0 and 1 by default; :func:`~spctom_casadi.problem.states.stop_at` for a stop)."""
+    s = 0 and 1 by default; :func:`~spctom_casadi.problem.states.stop_at` for a stop).
+    ``warm`` = (a plan's ``warm_start``, k): start from that plan's solution and multipliers
+    on its intervals k, k + 1, ... (a re-plan of its rest on the same grid, ``intervals`` =
+    its N - k, ``start`` its node k; :meth:`Transcription.warm_from`), else from ``guess``."""
     _check_limits(limits, dynamics.n)
     check_states(start, end)
     first = initial_guess(dynamics, limits, guess, start, end)
-    mesh, N = [], intervals
+    mesh, N, source = [], intervals, ""
     solve_options = {"tolerance": tolerance, "max_backoffs": max_backoffs, "max_time": max_time}
     solve_options |= {"start": start, "end": end}
     while True:
         tr = Transcription(dynamics, N, limits=limits, **options)
-        traj = tr.solve(limits, first, progress=progress, **solve_options)
+        warmed = warm is not None and not mesh and tr.warm_from(*warm)
+        source = "warm start" if warmed else (source if mesh else first.method)
+        traj = tr.solve(limits, None if warmed else first, progress=progress, **solve_options)
         mesh.append((N, traj.motion_time))
         if progress:
             progress(f"ipopt N={N}: T = {traj.motion_time:.5f} s")
@@ -866,6 +929,6 @@ def solve_ipopt(
             len(mesh) > 1 and abs(mesh[-1][1] - mesh[-2][1]) <= refine_tol * mesh[-1][1]
         )
         if done or max_intervals < 2 * N:
-            traj.info.mesh, traj.info.guess = mesh, first.method
+            traj.info.mesh, traj.info.guess = mesh, source
             return traj
         first, N = traj, 2 * N
