@@ -47,10 +47,16 @@ def timed(call) -> tuple[float, object]:
 
 def run_case(name, dyn, limits, target, fractions, repeat) -> None:
     plan = solvers.solve("ipopt", dyn, limits)
+    N, softer = plan.t.size - 1, limits.scale_jerk(1.2)
     kinds = {
         "same limits": lambda t: online.replan(plan, t, latency=0.02),
-        "jerk x1.2": lambda t: online.replan(plan, t, limits.scale_jerk(1.2), latency=0.02),
+        "jerk x1.2": lambda t: online.replan(plan, t, softer, latency=0.02),
         "stop": lambda t: online.stop(plan, t, latency=0.02),
+        # the route before the warm start, in the same run: the join at t + latency, the
+        # plan's N over the rest, cold from the plan's rest (``intervals`` given)
+        "same limits, cold": lambda t: online.replan(plan, t, latency=0.02, intervals=N),
+        "jerk x1.2, cold": lambda t: online.replan(plan, t, softer, latency=0.02, intervals=N),
+        "stop, cold": lambda t: online.stop(plan, t, latency=0.02, intervals=N),
     }
     print(f"\n{name}: plan T = {plan.motion_time:.4f} s, N = {plan.t.size - 1}")
     print("| re-plan | first [ms] | warm median [ms] | warm max [ms] | iterations | T after [s] |")
@@ -79,6 +85,15 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     fractions = [float(v) for v in args.times.split(",")]
+    # the machine's pace in this run: the elbow's default plan, repeated (a shared 2-core
+    # machine varies 2-3x between runs; the iterations do not)
+    elbow = sc.PathDynamics(sc.load_robot("elbow"), sc.load_path("parabolic"))
+    medium = sc.load_limits("elbow", "medium")
+    solvers.solve("ipopt", elbow, medium)
+    pace = statistics.median(
+        timed(lambda: solvers.solve("ipopt", elbow, medium))[0] for _ in range(3)
+    )
+    print(f"pace: the elbow's default plan (repeated) takes {pace:.0f} ms in this run")
     for case in cases():
         run_case(*case, fractions, args.repeat)
 

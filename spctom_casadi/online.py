@@ -87,6 +87,7 @@ def replan(
     t_join = _join_time(plan, t, latency)
     limits = plan.limits if limits is None else limits
     goal = end or plan.end
+    fine = max(MIN_INTERVALS, _parts(plan)[-1].t.size - 1)  # the plan's N over the rest
     warm = None
     if method == "ipopt" and "intervals" not in options:
         t_join, options["intervals"], warm = _on_the_grid(plan, t_join, goal)
@@ -109,12 +110,16 @@ def replan(
 
     slows = method == "ipopt" and _lowers_speed(limits, old)
     too_fast = head.end.sd > velocity_room(plan.dynamics, limits, head.end.s)
-    if not (slows and too_fast):  # else no plan can start there within the new limits
+    # straight on: warm on the plan's remaining intervals, then (where that fails) cold on
+    # its N over the rest, which resolves a new limit's transition finer
+    tries = [({"guess": rest, "warm": warm}, options)] if method == "ipopt" else [({}, options)]
+    if warm is not None:
+        tries.append(({"guess": rest}, options | {"intervals": fine}))
+    for k, (guess, opts) in enumerate(tries if not (slows and too_fast) else []):
         try:
-            guess = {"guess": rest, "warm": warm} if method == "ipopt" else {}
-            return solve_from(head, _tries(options) if slows else options, **guess)
+            return solve_from(head, _tries(opts) if slows else opts, **guess)
         except PlanningError:
-            if not slows:
+            if k == len(tries) - 1 and not slows:
                 raise
     transition = _transition(plan.dynamics, head, rest, old, limits, goal, options)
     return solve_from(splice(head, transition), options)
