@@ -12,7 +12,7 @@ new ones).
 Measured 2026-12-21 (t = 0.26 ... 2.33 s, scales 1.01 ... 0.4): every re-plan is planned
 and certified. The direct solve from the state fails for most scales below 1 (Ipopt's local
 infeasibility), where the PCTOM from the same states within the same limits exists; there
-the re-plan slows down or stops first, which costs 0.5-7.5 s of planning.
+the re-plan slows down or stops first, which costs seconds of planning (docs/online.md).
 """
 
 from __future__ import annotations
