@@ -91,6 +91,7 @@ def replan(
     warm = None
     if method == "ipopt" and "intervals" not in options:
         t_join, options["intervals"], warm = _on_the_grid(plan, t_join, goal)
+    options.setdefault("intervals", fine)
     head, rest = plan.before(t_join), plan.after(t_join)
     old = _parts(plan)[-1].limits
 
@@ -110,12 +111,9 @@ def replan(
 
     slows = method == "ipopt" and _lowers_speed(limits, old)
     too_fast = head.end.sd > velocity_room(plan.dynamics, limits, head.end.s)
-    # straight on: warm on the plan's remaining intervals, then (where that fails) cold on
-    # its N over the rest, which resolves a new limit's transition finer
-    tries = [({"guess": rest, "warm": warm}, options)] if method == "ipopt" else [({}, options)]
-    if warm is not None:
-        tries.append(({"guess": rest}, options | {"intervals": fine}))
-    for k, (guess, opts) in enumerate(tries if not (slows and too_fast) else []):
+    # else no plan can start there within the new limits
+    tries = [] if slows and too_fast else _straight_on(method, rest, warm, options, fine)
+    for k, (guess, opts) in enumerate(tries):
         try:
             return solve_from(head, _tries(opts) if slows else opts, **guess)
         except PlanningError:
@@ -330,6 +328,19 @@ def velocity_room(dynamics: PathDynamics, limits: Limits, s: float) -> float:
         return np.inf
     speed = Rows(tuple(c[:, keep] for c in rows.coeffs), rows.lo[keep], rows.hi[keep], ())
     return float(curves.vlc_rows(speed)[0])
+
+
+def _straight_on(method: str, rest, warm, options: dict, fine: int) -> list[tuple[dict, dict]]:
+    """The tries (guess, options) of a plan straight on from the join: for Ipopt from the
+    plan's rest, warm on its remaining intervals where there is a warm start, then cold on
+    its N over the rest (``fine``), which resolves some transitions to new limits that the
+    coarser grid misses."""
+    if method != "ipopt":
+        return [({}, options)]
+    tries = [({"guess": rest, "warm": warm}, options)]
+    if warm is not None:
+        tries.append(({"guess": rest}, options | {"intervals": fine}))
+    return tries
 
 
 def _on_the_grid(plan: Trajectory, t_join: float, goal: State) -> tuple[float, int, tuple | None]:
