@@ -382,3 +382,16 @@ def test_a_warm_re_plan_on_the_plan_s_grid_equals_the_cold_one(elbow, ipopt_plan
         # iterations; cold from the rest 18-39): a start whose multipliers sit on the wrong
         # rows or intervals is not one
         assert warm.info.ipopt_iterations <= 10
+
+
+def test_a_pctom_re_plan_keeps_the_plan_s_interval_count(elbow):
+    """A PCTOM plan re-planned with the PCTOM: the join at t + latency itself and the plan's
+    own N over what is left (the default grid of a method without a warm start), and no
+    slower than the plan's rest (the PCTOM is time-optimal from any state on its grid: the
+    finer step over the rest can only gain, by its O(ds^2) discretization)."""
+    dyn, limits = elbow
+    plan = solvers.solve("pctom", dyn, limits.without_rates(), intervals=300)
+    spliced = online.replan(plan, 0.5, latency=0.02, method="pctom")
+    head, new = spliced.parts
+    assert head.t[-1] == pytest.approx(0.52, abs=1e-12) and new.t.size - 1 == 300
+    assert spliced.motion_time <= plan.motion_time * (1 + 1e-6)
