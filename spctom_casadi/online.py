@@ -88,9 +88,11 @@ def replan(
     limits = plan.limits if limits is None else limits
     goal = end or plan.end
     fine = max(MIN_INTERVALS, _parts(plan)[-1].t.size - 1)  # the plan's N over the rest
+    own_grid = method == "ipopt" and "intervals" not in options
+    grid = _on_the_grid(plan, t_join, goal) if own_grid else None
     warm = None
-    if method == "ipopt" and "intervals" not in options:
-        t_join, options["intervals"], warm = _on_the_grid(plan, t_join, goal)
+    if grid is not None:
+        t_join, options["intervals"], warm = grid
     options.setdefault("intervals", fine)
     head, rest = plan.before(t_join), plan.after(t_join)
     old = _parts(plan)[-1].limits
@@ -343,17 +345,17 @@ def _straight_on(method: str, rest, warm, options: dict, fine: int) -> list[tupl
     return tries
 
 
-def _on_the_grid(plan: Trajectory, t_join: float, goal: State) -> tuple[float, int, tuple | None]:
-    """The default join and grid of an Ipopt re-plan: the first node of the plan's last part
-    at or after ``t_join`` and its intervals from there (at least MIN_INTERVALS left), with
-    that part's solution and multipliers as the warm start (a stop: none; its optimum is far
-    from the rest of the plan, and the warm start measured slower there); without such a
-    node, ``t_join`` and the part's own N over what is left."""
+def _on_the_grid(plan: Trajectory, t_join: float, goal: State):
+    """The default join and grid of an Ipopt re-plan, (t, intervals, warm): the first node of
+    the plan's last part at or after ``t_join`` and its intervals from there (at least
+    MIN_INTERVALS left), with that part's solution and multipliers as the warm start (a
+    stop: none; its optimum is far from the rest of the plan, and the warm start measured
+    slower there); None without such a node."""
     last = _parts(plan)[-1]
     N = last.t.size - 1
     k = int(np.searchsorted(last.t, t_join, side="left"))
     if not 0 < k <= N - MIN_INTERVALS:
-        return t_join, max(MIN_INTERVALS, N), None
+        return None
     warm_start = getattr(last, "warm_start", None)
     warm = None if warm_start is None or goal.free_s else (warm_start, k)
     return float(last.t[k]), N - k, warm

@@ -405,10 +405,7 @@ class Transcription:
         the path and N), the path entering as the coefficient spline's table. With the exact
         ones: the whole NLP from its own cached library (keyed on the path), else from the
         graph."""
-        N, (r2, r3) = self.N, self._r
-        linear = self.control == "linear"
-        jerk_rows = (N * (self.points - 1) + 1) * r3 if linear else N * r3 * self.points
-        self._ng = ((3 + linear + 1) * N - 1, N * r2 * (self.points - 1), jerk_rows)
+        self._ng = self._row_counts(self.N)
         self._options = IPOPT_OPTIONS | options
         if self._data is not None:
             self._setup_pieces(compile)
@@ -710,21 +707,31 @@ class Transcription:
         self._local = (self.parameters(warm.limits, 0.0), warm.local[k:].copy())
         return True
 
-    def _rest_of_g(self, lam_g: np.ndarray, N_old: int, k: int) -> np.ndarray:
-        """The rows of intervals k, k + 1, ... of g on N_old intervals (the defects, the
-        steps' equalities, the second- and third-order rows, the last node's rows)."""
-        nx, r2 = self.layout.nx, self._r[0]
-        nd_old = (nx + 1) * N_old - 1
-        second = N_old * r2 * (self.points - 1)
-        b2, b3 = second // N_old, (len(lam_g) - nd_old - second - self._end_rows) // N_old
-        defects, steps = lam_g[: nx * N_old], lam_g[nx * N_old : nd_old]
-        rows2, rows3 = lam_g[nd_old : nd_old + second], lam_g[nd_old + second :]
-        return np.concatenate([defects[nx * k :], steps[k:], rows2[b2 * k :], rows3[b3 * k :]])
+    def _row_counts(self, N: int) -> tuple[int, int, int]:
+        """The sizes of g's blocks on N intervals: the defects with the steps' equalities,
+        the second-order rows, the third-order rows (the linear form's: a start row per
+        interval point, then the last node's)."""
+        (r2, r3), P, linear = self._r, self.points, self.control == "linear"
+        jerk_rows = (N * (P - 1) + 1) * r3 if linear else N * r3 * P
+        return (self._defects + 1) * N - 1, N * r2 * (P - 1), jerk_rows
 
     @property
-    def _end_rows(self) -> int:
-        """The third-order rows of the last node alone (the linear form's)."""
-        return self._r[1] if self.control == "linear" else 0
+    def _defects(self) -> int:
+        """Defects per interval: one per state the control integrates (the jumping form's
+        pseudo-jerk at an interval's start is free: none for it)."""
+        return 4 if self.control == "linear" else 3
+
+    def _rest_of_g(self, lam_g: np.ndarray, N_old: int, k: int) -> np.ndarray:
+        """The rows of intervals k, k + 1, ... of g on N_old intervals (the defects, the
+        steps' equalities, the second- and third-order rows, the last node's rows): each
+        block is interval-major, so the rest is the block's slice."""
+        d, (nd, n2, n3) = self._defects, self._row_counts(N_old)
+        last = self._r[1] if self.control == "linear" else 0  # the last node's own rows
+        b3 = (n3 - last) // N_old
+        defects, steps = lam_g[: d * N_old], lam_g[d * N_old : nd]
+        rows2, rows3 = lam_g[nd : nd + n2], lam_g[nd + n2 :]
+        b2 = n2 // N_old
+        return np.concatenate([defects[d * k :], steps[k:], rows2[b2 * k :], rows3[b3 * k :]])
 
     def _start(self, guess: Trajectory | None) -> np.ndarray:
         if guess is not None:
