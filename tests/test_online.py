@@ -384,6 +384,44 @@ def test_a_warm_re_plan_on_the_plan_s_grid_equals_the_cold_one(elbow, ipopt_plan
         assert warm.info.ipopt_iterations <= 10
 
 
+def _stationarity(tr, w, lam_x, lam_g, p) -> np.ndarray:
+    """grad f + J^T lam_g + lam_x of the NLP's own graph (CasADi's AD of it, not the
+    assembled derivatives Ipopt uses), at w with those multipliers."""
+    import casadi as ca
+
+    sym = tr.symbols
+    f = ca.sum1(sym.w[: tr.N])  # the objective, the motion time
+    grad = ca.gradient(f + ca.dot(ca.DM(lam_g), sym.g), sym.w)
+    return np.asarray(ca.Function("dL", [sym.w, sym.p], [grad])(w, p)).ravel() + lam_x
+
+
+def test_the_warm_start_is_stationary_for_the_rest_s_own_nlp(elbow, ipopt_plan):
+    """The plan's multipliers on its rest, as the re-plan starts from them, satisfy the
+    rest's own stationarity in the steps h to the level of the plan's own optimum: the plan's
+    steps are one common h, and its equalities' multiplier between intervals k - 1 and k
+    (the elbow: ~0.9) must be balanced over the rest (Transcription._rest_multipliers). The
+    reference is the plan's own residual, computed the same way on its NLP (Ipopt's tol
+    1e-7 on the scaled error): 10x it, and 1e-9 for round-off."""
+    from spctom_casadi.solvers.transcription import Transcription, _rest_of_w
+
+    dyn, limits = elbow
+    ws, N = ipopt_plan.warm_start, ipopt_plan.t.size - 1
+    full = Transcription(dyn, N, limits=limits)
+    p_full = full.parameters(limits, ws.local)
+    own = np.abs(_stationarity(full, ws.w, ws.lam_x, ws.lam_g, p_full)[:N]).max()
+    k = 40
+    rest = Transcription(dyn, N - k, limits=limits)
+    assert rest.warm_from(ws, k)
+    lam_x, lam_g = rest._multipliers
+    p = rest.parameters(limits, ws.local[k:])
+    residual = _stationarity(rest, rest.last_solution, lam_x, lam_g, p)[: N - k]
+    assert np.abs(residual).max() <= 10 * own + 1e-9
+    # the plain slices leave the plan's mu_k-1 at the rest's first step
+    sliced = _rest_of_w(ws.lam_x, rest.layout, k), rest._rest_of_g(ws.lam_g, N, k)
+    bare = _stationarity(rest, rest.last_solution, *sliced, p)[: N - k]
+    assert abs(bare[0]) > 0.1 > 100 * np.abs(residual).max()
+
+
 def test_a_pctom_re_plan_keeps_the_plan_s_interval_count(elbow):
     """A PCTOM plan re-planned with the PCTOM: the join at t + latency itself and the plan's
     own N over what is left (the default grid of a method without a warm start), and no

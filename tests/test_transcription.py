@@ -192,3 +192,19 @@ def test_nlp_hessian_matches_finite_differences(line):
     # central differences of the exact gradient: truncation and round-off both < 1e-5
     assert np.abs(H - fd).max() <= 1e-5 * max(1.0, np.abs(H).max())
     assert np.allclose(H, H.T)
+
+
+def test_a_path_s_coefficients_are_fitted_once_per_kinds_of_limit(parabolic):
+    """The coefficient spline is fitted once per path and kinds of limit (the rows' forms
+    depend on which limits there are, not on their values): other values share it, other
+    kinds get their own, equal to a fresh fit of theirs (exactly: the same computation)."""
+    from spctom_casadi.solvers.transcription import coefficient_data, path_coefficients
+
+    medium, high = sc.load_limits("elbow", "medium"), sc.load_limits("elbow", "high")
+    assert path_coefficients(parabolic, medium)[1] is path_coefficients(parabolic, high)[1]
+    fast = medium.with_joint_limits(velocity=np.full(parabolic.n, 2.0))
+    (grid, values, live, rows), spline = path_coefficients(parabolic, fast)
+    assert spline is not path_coefficients(parabolic, medium)[1]
+    assert rows != path_coefficients(parabolic, medium)[0][3]  # the velocity rows
+    fresh = coefficient_data(parabolic, fast)
+    assert rows == fresh[3] and np.array_equal(values, fresh[1]) and np.array_equal(live, fresh[2])

@@ -58,6 +58,7 @@ from __future__ import annotations
 import functools
 import threading
 import time
+import weakref
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
@@ -252,6 +253,24 @@ def coefficient_function(
     return spline_function(*coefficient_data(dyn, limits, knots))
 
 
+# The coefficient splines of the paths in use, per PathDynamics: the NLPs of one path with
+# limits of the same kinds (re-plans, back-offs, fallbacks, other limits) fit it once (the UR5
+# weld line: 8 ms of a 25 ms build)
+_PATH_COEFFICIENTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def path_coefficients(dyn: PathDynamics, limits: Limits) -> tuple[tuple, CoefficientSpline]:
+    """:func:`coefficient_data` and its spline, fitted once per path and kinds of limit: the
+    row coefficients depend on which rows the limits have (their kinds and the joint count),
+    not on their values (:mod:`spctom_casadi.problem.constraints`)."""
+    key = (tuple(kind.name for kind in limits.kinds), limits.n)
+    per_path = _PATH_COEFFICIENTS.setdefault(dyn, {})
+    if key not in per_path:
+        data = coefficient_data(dyn, limits)
+        per_path[key] = (data, CoefficientSpline(data[1]))
+    return per_path[key]
+
+
 def coefficient_data(dyn: PathDynamics, limits: Limits, knots: int = KNOTS):
     """The spline's data: the knots, the exact row coefficients on them (knots x outputs) of
     the outputs that are not zero by construction (:func:`live_outputs`), their indices,
@@ -390,9 +409,8 @@ class Transcription:
         # the state rows get hull rows between the check points (intervals.py)
         self._state = state_rows(self.template) if between == "vertex" else NO_STATE_ROWS
         if coefficients == "spline":
-            self._data = coefficient_data(dynamics, self.template)
+            self._data, self._spline = path_coefficients(dynamics, self.template)
             self._r = self._data[3]
-            self._spline = CoefficientSpline(self._data[1])
         else:
             K, self._data = coefficient_function(dynamics, self.template, coefficients), None
             self._r, self._K = (K.size_out(0)[0], K.size_out(1)[0]), K
@@ -703,9 +721,37 @@ class Transcription:
             return False
         self.last_solution = _rest_of_w(warm.w, self.layout, k)
         lam_x = _rest_of_w(warm.lam_x, self.layout, k)
-        self._multipliers = (lam_x, self._rest_of_g(warm.lam_g, N_old, k))
+        lam_g = self._rest_of_g(warm.lam_g, N_old, k)
+        self._multipliers = self._rest_multipliers(lam_x, lam_g, warm.lam_g, k)
         self._local = (self.parameters(warm.limits, 0.0), warm.local[k:].copy())
         return True
+
+    def _rest_multipliers(self, lam_x, lam_g, lam_g_old, k: int) -> tuple:
+        """The plan's multipliers on its rest made stationary for the rest's own NLP.
+
+        The plan's steps are one common h (rows h_j+1 - h_j = 0, multipliers mu_j), so at its
+        optimum ``1 + dh_j + mu_j-1 - mu_j = 0`` on every interval j (dh_j: the h-derivative
+        of the other rows of j weighted by their multipliers; the objective is sum h). The
+        rest has no row between intervals k - 1 and k, which leaves mu_k-1 as dual
+        infeasibility at its first interval (the elbow at 0.2 T: 0.92, and Ipopt took 20
+        iterations to confirm a plan it was started at). Every other stationarity row is
+        linear and homogeneous in the multipliers (the objective depends on h alone), so
+        scaling them all by ``c = (N - k) / (N - k + mu_k-1)`` keeps those and balances the
+        sum over the rest; the steps' multipliers then follow from the identity, from 0 at
+        the rest's start: ``mu'_j = (j + 1)(1 - c) + c (mu_k+j - mu_k-1)``. What is left is
+        the pseudo-jerk's own row at the join, where the rest may jump and the plan did not.
+        """
+        if k == 0:
+            return lam_x, lam_g
+        N, d = self.N, self._defects
+        steps = lam_g_old[d * (N + k) : d * (N + k) + N + k - 1]  # the plan's mu_j
+        c = N / (N + steps[k - 1])
+        if not np.isfinite(c) or c <= 0:  # no balance by a positive scale: leave them
+            return lam_x, lam_g
+        lam_x, lam_g = c * lam_x, c * lam_g
+        j = np.arange(N - 1)
+        lam_g[d * N : d * N + N - 1] = (j + 1) * (1 - c) + c * (steps[k + j] - steps[k - 1])
+        return lam_x, lam_g
 
     def _row_counts(self, N: int) -> tuple[int, int, int]:
         """The sizes of g's blocks on N intervals: the defects with the steps' equalities,
