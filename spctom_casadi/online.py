@@ -19,9 +19,10 @@ Decisions:
   after t + latency, at most one step later (the elbow's 200 intervals: 12 ms), and plans
   on the plan's own remaining intervals, starting from its solution and multipliers there
   (:meth:`~spctom_casadi.solvers.transcription.Transcription.warm_from`): with the same
-  limits Ipopt only confirms the rest of the plan (the principle of optimality on the same
-  grid; 2-5 iterations), with others it starts next to the answer. A stop starts cold from
-  the plan's rest on that grid (the warm start measured slower). Where fewer than
+  limits Ipopt confirms the rest of the plan (the principle of optimality on the same grid;
+  1-3 iterations on the UR5 weld line, 2-19 on the elbow, whose pseudo-jerk, free to jump
+  at the join, moves the optimum by ~5e-7), with others it starts next to the answer. A
+  stop starts cold on that grid (the warm start measured slower). Where fewer than
   :data:`MIN_INTERVALS` intervals are left, or ``intervals`` is given, the join is t +
   latency itself and the grid the plan's N over what is left (from a state inside an
   interval, the plan's own step measured up to 20 % slower on the elbow: 2.917 against
@@ -29,7 +30,14 @@ Decisions:
 - A time-optimal plan rides its limits, so from its state a tighter limit is often out of
   reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
   tried): refused with the state, the limits and the solver's status.
-- The old plan's rest (from t_j) is the new plan's initial guess for Ipopt.
+- The old plan's rest (from t_j) is the new plan's initial guess for Ipopt. A stop from it
+  that saves less than :data:`LATE_STOP` of the plan's remaining time, or none found, is
+  planned again from the PCTOM's fastest stop between the states (the solver's own start;
+  at most :data:`TRY_ITERATIONS` iterations), and the faster kept: from the rest Ipopt can
+  stay near the plan's own braking for the end of the path (the elbow's default plan at
+  0.3 T: 1.682 s, against 1.039 s from the PCTOM's stop), while the PCTOM's start is no
+  better where the first stop brakes at once (the elbow's N = 100 plan at 0.6 T: 1.122 s
+  against 0.591 s) and takes 2-6x the iterations on the UR5 weld line's 50 ms stops.
 - Lowered speed limits (an override): tried directly; where that fails (or the state itself
   is too fast for them), a slow-down within the limits in force first, then the plan
   within the new ones; where no slow-down is found either, the fastest stop on the path
@@ -69,6 +77,13 @@ SLOW_DOWN_INTERVALS = 40  # a slow-down is short (the UR5's 0.5 -> 0.2 m/s: 42 m
 # slow-down of a lowered speed limit): the elbow's tries that succeed take 20-60, those
 # that fail ran up to 1000+ (12.7 s) before Ipopt called them infeasible
 TRY_ITERATIONS = 150
+# A stop from the plan's rest that saves less than this fraction of the plan's remaining
+# time is tried again from the PCTOM's fastest stop, the faster kept: from the rest, Ipopt
+# can stay near the plan's own braking for the end of the path (the elbow's default plan at
+# 0.3 / 0.5 / 0.6 T: 1.682 / 1.170 / 0.954 s, 0.4-4 % below its rest; from the PCTOM's
+# stop 1.039 / 0.925 / 0.617 s), while the stops that brake at once (the UR5 weld line:
+# 50 ms of 0.1-0.9 s) pay for no second solve
+LATE_STOP = 0.1
 
 
 def replan(
@@ -114,13 +129,15 @@ def replan(
     slows = method == "ipopt" and _lowers_speed(limits, old)
     too_fast = head.end.sd > velocity_room(plan.dynamics, limits, head.end.s)
     # else no plan can start there within the new limits
-    tries = [] if slows and too_fast else _straight_on(method, rest, warm, options, fine)
-    for k, (guess, opts) in enumerate(tries):
-        try:
-            return solve_from(head, _tries(opts) if slows else opts, **guess)
-        except PlanningError:
-            if k == len(tries) - 1 and not slows:
-                raise
+    tries = [] if slows and too_fast else _straight_on(method, rest, warm, options, fine, goal)
+    planned = _planned(
+        tries,
+        lambda guess, opts: solve_from(head, _tries(opts) if slows else opts, **guess),
+        again=lambda spliced: goal.free_s and _brakes_late(spliced.parts[-1], rest),
+        raise_last=not slows,
+    )
+    if planned is not None:
+        return planned
     transition = _transition(plan.dynamics, head, rest, old, limits, goal, options)
     return solve_from(splice(head, transition), options)
 
@@ -332,17 +349,47 @@ def velocity_room(dynamics: PathDynamics, limits: Limits, s: float) -> float:
     return float(curves.vlc_rows(speed)[0])
 
 
-def _straight_on(method: str, rest, warm, options: dict, fine: int) -> list[tuple[dict, dict]]:
+def _straight_on(
+    method: str, rest, warm, options: dict, fine: int, goal: State
+) -> list[tuple[dict, dict]]:
     """The tries (guess, options) of a plan straight on from the join: for Ipopt from the
     plan's rest, warm on its remaining intervals where there is a warm start, then cold on
     its N over the rest (``fine``), which resolves some transitions to new limits that the
-    coarser grid misses."""
+    coarser grid misses. A stop: from the plan's rest, then (where that fails or brakes
+    late, :func:`_brakes_late`) from the PCTOM's fastest stop, the solver's own start
+    between these states, with Ipopt's iterations capped."""
     if method != "ipopt":
         return [({}, options)]
+    if goal.free_s:
+        return [({"guess": rest}, options), ({}, _tries(options))]
     tries = [({"guess": rest, "warm": warm}, options)]
     if warm is not None:
         tries.append(({"guess": rest}, options | {"intervals": fine}))
     return tries
+
+
+def _planned(tries: list, solve, again, raise_last: bool):
+    """The first of ``tries`` that plans, unless ``again(plan)``: then the next ones too, and
+    the fastest of those that plan; None when none does, or, with ``raise_last``, the last
+    one's PlanningError."""
+    plans = []
+    for k, (guess, opts) in enumerate(tries):
+        try:
+            plans.append(solve(guess, opts))
+        except PlanningError:
+            if k == len(tries) - 1 and raise_last and not plans:
+                raise
+            continue
+        if not again(plans[-1]):
+            break
+    return min(plans, key=lambda p: p.motion_time) if plans else None
+
+
+def _brakes_late(stop: Trajectory, rest: Trajectory) -> bool:
+    """Whether a stop saves less than :data:`LATE_STOP` of the plan's own remaining time: then
+    it is about the plan's braking for the end of the path, where its start (the plan's
+    rest) may have held it, and the PCTOM's fastest stop is tried as a start too."""
+    return stop.motion_time >= (1 - LATE_STOP) * rest.motion_time
 
 
 def _on_the_grid(plan: Trajectory, t_join: float, goal: State):

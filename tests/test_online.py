@@ -8,6 +8,8 @@ join by the path's own derivatives."""
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -181,6 +183,27 @@ def test_a_stop_too_late_for_the_path_is_refused():
 def test_a_stop_spliced_to_a_plan(elbow, ipopt_plan):
     stopped = online.stop(ipopt_plan, 1.0, latency=0.02, intervals=60)
     assert stopped.sd[-1] == 0.0 and stopped.s[-1] < 1.0
+    assert stopped.check_result.within_limits and not stopped.check_result.defects
+
+
+@pytest.mark.parametrize("fraction", [0.3, 0.6])
+def test_a_stop_is_the_faster_of_its_two_starts(elbow, ipopt_plan, fraction):
+    """A stop is planned from the plan's rest and, where that saves little of the plan's own
+    remaining time, from the PCTOM's fastest stop too, the faster kept: on this plan each
+    start ends in a local optimum the other misses (measured at 0.3 T: 1.657 s from the rest,
+    which brakes only for the end of the path, 0.956 s from the PCTOM; at 0.6 T: 0.591 s
+    against 1.122 s). The two solves are redone here from the same state on the same grid;
+    the kept stop is no slower than either (1e-9: the same computation)."""
+    dyn, limits = elbow
+    stopped = online.stop(ipopt_plan, fraction * ipopt_plan.motion_time, latency=0.02)
+    head, stop = stopped.parts
+    same = {"start": head.end, "end": stop_at(), "intervals": stop.t.size - 1}
+    rest = ipopt_plan.after(head.t[-1])
+    starts = [solvers.solve("ipopt", dyn, limits, guess=rest, **same)]
+    capped = {"ipopt_options": {"ipopt.max_iter": online.TRY_ITERATIONS}}
+    with contextlib.suppress(PlanningError):  # a capped try may fail; the kept stop did not
+        starts.append(solvers.solve("ipopt", dyn, limits, **same, **capped))
+    assert stop.motion_time <= min(s.motion_time for s in starts) * (1 + 1e-9)
     assert stopped.check_result.within_limits and not stopped.check_result.defects
 
 
