@@ -31,13 +31,15 @@ Decisions:
   reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
   tried): refused with the state, the limits and the solver's status.
 - The old plan's rest (from t_j) is the new plan's initial guess for Ipopt. A stop from it
-  that saves less than :data:`LATE_STOP` of the plan's remaining time, or none found, is
-  planned again from the PCTOM's fastest stop between the states (the solver's own start;
-  at most :data:`TRY_ITERATIONS` iterations), and the faster kept: from the rest Ipopt can
-  stay near the plan's own braking for the end of the path (the elbow's default plan at
-  0.3 T: 1.682 s, against 1.039 s from the PCTOM's stop), while the PCTOM's start is no
-  better where the first stop brakes at once (the elbow's N = 100 plan at 0.6 T: 1.122 s
-  against 0.591 s) and takes 2-6x the iterations on the UR5 weld line's 50 ms stops.
+  that ends short of s_max but saves less than :data:`LATE_STOP` of the plan's remaining
+  time, or none found, is planned again from the PCTOM's fastest stop between the states
+  (the solver's own start; at most :data:`TRY_ITERATIONS` iterations), and the faster
+  kept: from the rest Ipopt can stay near the plan's own braking for the end of the path
+  (the elbow's default plan at 0.3 T: 1.682 s, ending at s = 0.94, against 1.039 s from the
+  PCTOM's stop), while the PCTOM's start is no better where the first stop brakes at once
+  (the elbow's N = 100 plan at 0.6 T: 1.122 s against 0.591 s) or runs to the end of the
+  path (0.7 T: 0.742 s against 0.710 s), and takes 2-6x the iterations on the UR5 weld
+  line's 50 ms stops.
 - Lowered speed limits (an override): tried directly; where that fails (or the state itself
   is too fast for them), a slow-down within the limits in force first, then the plan
   within the new ones; where no slow-down is found either, the fastest stop on the path
@@ -77,13 +79,16 @@ SLOW_DOWN_INTERVALS = 40  # a slow-down is short (the UR5's 0.5 -> 0.2 m/s: 42 m
 # slow-down of a lowered speed limit): the elbow's tries that succeed take 20-60, those
 # that fail ran up to 1000+ (12.7 s) before Ipopt called them infeasible
 TRY_ITERATIONS = 150
-# A stop from the plan's rest that saves less than this fraction of the plan's remaining
-# time is tried again from the PCTOM's fastest stop, the faster kept: from the rest, Ipopt
-# can stay near the plan's own braking for the end of the path (the elbow's default plan at
-# 0.3 / 0.5 / 0.6 T: 1.682 / 1.170 / 0.954 s, 0.4-4 % below its rest; from the PCTOM's
-# stop 1.039 / 0.925 / 0.617 s), while the stops that brake at once (the UR5 weld line:
-# 50 ms of 0.1-0.9 s) pay for no second solve
+# A stop from the plan's rest that ends short of s_max (by more than END_OF_PATH in s) but
+# saves less than LATE_STOP of the plan's remaining time is tried again from the PCTOM's
+# fastest stop, the faster kept: from the rest, Ipopt can stay near the plan's own braking
+# for the end of the path (the elbow's default plan at 0.3 / 0.5 / 0.6 T: 1.682 / 1.170 /
+# 0.954 s, ending at s = 0.94 / 0.970 / 0.972, 0.4-4 % below its rest; from the PCTOM's stop
+# 1.039 / 0.925 / 0.617 s). The stops that brake at once (the UR5 weld line: 50 ms of
+# 0.1-0.9 s) and those that run to the end of the path (the elbow's from 0.7 T on, s_end
+# 1 - 1e-6; the PCTOM's start 0.742 s against 0.710 s at 0.7 T) pay for no second solve.
 LATE_STOP = 0.1
+END_OF_PATH = 1e-3
 
 
 def replan(
@@ -133,7 +138,7 @@ def replan(
     planned = _planned(
         tries,
         lambda guess, opts: solve_from(head, _tries(opts) if slows else opts, **guess),
-        again=lambda spliced: goal.free_s and _brakes_late(spliced.parts[-1], rest),
+        again=lambda spliced: goal.free_s and _brakes_late(spliced.parts[-1], rest, goal.s),
         raise_last=not slows,
     )
     if planned is not None:
@@ -385,11 +390,14 @@ def _planned(tries: list, solve, again, raise_last: bool):
     return min(plans, key=lambda p: p.motion_time) if plans else None
 
 
-def _brakes_late(stop: Trajectory, rest: Trajectory) -> bool:
-    """Whether a stop saves less than :data:`LATE_STOP` of the plan's own remaining time: then
-    it is about the plan's braking for the end of the path, where its start (the plan's
-    rest) may have held it, and the PCTOM's fastest stop is tried as a start too."""
-    return stop.motion_time >= (1 - LATE_STOP) * rest.motion_time
+def _brakes_late(stop: Trajectory, rest: Trajectory, s_max: float) -> bool:
+    """Whether a stop ends short of ``s_max`` yet saves less than :data:`LATE_STOP` of the
+    plan's own remaining time: then it is about the plan's braking for the end of the path,
+    where its start (the plan's rest) may have held it, and the PCTOM's fastest stop is
+    tried as a start too. A stop that runs to s_max (within :data:`END_OF_PATH`) is the
+    plan's own braking, not held near it."""
+    short = stop.s[-1] < s_max - END_OF_PATH
+    return short and stop.motion_time >= (1 - LATE_STOP) * rest.motion_time
 
 
 def _on_the_grid(plan: Trajectory, t_join: float, goal: State):
