@@ -19,6 +19,7 @@ from spctom_casadi.model.joint_path import waypoint_path
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.states import State, stop_at
 from spctom_casadi.retime import kinematic_limits, kinematic_robot
+from spctom_casadi.trajectory import Trajectory
 
 
 @pytest.fixture(scope="module")
@@ -204,6 +205,24 @@ def test_a_stop_is_the_faster_of_its_two_starts(elbow, ipopt_plan, fraction):
     with contextlib.suppress(PlanningError):  # a capped try may fail; the kept stop did not
         starts.append(solvers.solve("ipopt", dyn, limits, **same, **capped))
     assert stop.motion_time <= min(s.motion_time for s in starts) * (1 + 1e-9)
+    assert stopped.check_result.within_limits and not stopped.check_result.defects
+
+
+def test_a_stop_whose_first_start_fails_is_planned_from_the_second(monkeypatch, ipopt_plan):
+    """The stop from the plan's rest forced to fail (deterministic: a solver that happens to
+    find it on another machine would skip the second start): the stop comes from the PCTOM's
+    fastest stop, certified, at rest on the path."""
+    real = solvers.solve
+
+    def rest_start_fails(method, dyn, limits, *, guess="quintic", **kw):
+        if isinstance(guess, Trajectory):
+            raise PlanningError(Status.INFEASIBLE, "forced: no stop from the plan's rest")
+        return real(method, dyn, limits, guess=guess, **kw)
+
+    monkeypatch.setattr(online.solvers, "solve", rest_start_fails)
+    stopped = online.stop(ipopt_plan, 0.6 * ipopt_plan.motion_time, latency=0.02)
+    stop = stopped.parts[-1]
+    assert stop.info.guess == "pctom" and stop.sd[-1] == 0.0 and stop.s[-1] < 1.0
     assert stopped.check_result.within_limits and not stopped.check_result.defects
 
 
