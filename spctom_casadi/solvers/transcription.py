@@ -743,14 +743,14 @@ class Transcription:
         """
         if k == 0:
             return lam_x, lam_g
-        N, d = self.N, self._defects
-        steps = lam_g_old[d * (N + k) : d * (N + k) + N + k - 1]  # the plan's mu_j
-        c = N / (N + steps[k - 1])
+        n, d = self.N, self._defects  # the rest's intervals (N - k above); the plan's n + k
+        steps = lam_g_old[d * (n + k) : d * (n + k) + n + k - 1]  # the plan's mu_j
+        c = n / (n + steps[k - 1])
         if not np.isfinite(c) or c <= 0:  # no balance by a positive scale: leave them
             return lam_x, lam_g
         lam_x, lam_g = c * lam_x, c * lam_g
-        j = np.arange(N - 1)
-        lam_g[d * N : d * N + N - 1] = (j + 1) * (1 - c) + c * (steps[k + j] - steps[k - 1])
+        j = np.arange(n - 1)
+        lam_g[d * n : d * n + n - 1] = (j + 1) * (1 - c) + c * (steps[k + j] - steps[k - 1])
         return lam_x, lam_g
 
     def _row_counts(self, N: int) -> tuple[int, int, int]:
