@@ -7,10 +7,11 @@ example-robot-data installed), planned on ``--intervals``; at each fraction of i
 time it is stopped (:func:`spctom_casadi.online.stop`, 20 ms latency), and the two starts
 the stop may use are solved alone from the same state on the same grid: the plan's rest
 and the PCTOM's fastest stop (the solver's own start between the states). Prints one row
-per time: each start's stopping time and Ipopt iterations, the stop kept, where it ends
-and the wall time of the whole call. Measured 2026-12-21 (docs/online.md): on the elbow
-the rest's start stays near the plan's own braking for the end of the path at 0.3 / 0.5 /
-0.6 T (1.682 / 1.170 / 0.954 s), where the PCTOM's start stops in 1.039 / 0.925 / 0.617 s.
+per time: each start's stopping time and Ipopt iterations, the stop kept, where it starts
+and ends along the path, and the wall time of the whole call. Measured 2026-12-21
+(docs/online.md): on the elbow the rest's start stays near the plan's own braking for the
+end of the path at 0.3 / 0.5 / 0.6 T (1.682 / 1.170 / 0.954 s), where the PCTOM's start
+stops in 1.039 / 0.925 / 0.617 s.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ def alone(dyn, limits, head, intervals: int, **guess) -> str:
 def sweep(name: str, dyn, limits, intervals: int, times: list[float]) -> None:
     plan = solvers.solve("ipopt", dyn, limits, intervals=intervals)
     print(f"\n{name}: plan T = {plan.motion_time:.4f} s, N = {intervals}")
-    print("| t / T | from the rest | from the PCTOM's stop | kept | ends at s | wall [ms] |")
+    print("| t / T | from the rest | from the PCTOM's stop | kept | s: join -> rest | wall [ms] |")
     print("|---|---|---|---|---|---|")
     for f in times:
         t0 = time.perf_counter()
@@ -53,7 +54,8 @@ def sweep(name: str, dyn, limits, intervals: int, times: list[float]) -> None:
         rest = alone(dyn, limits, head, grid, guess=plan.after(head.t[-1]))
         pctom = alone(dyn, limits, head, grid)
         print(
-            f"| {f:g} | {rest} | {pctom} | {stop.motion_time:.4f} s | {stop.s[-1]:.4f} | {ms:.0f} |"
+            f"| {f:g} | {rest} | {pctom} | {stop.motion_time:.4f} s | "
+            f"{stop.s[0]:.4f} -> {stop.s[-1]:.4f} | {ms:.0f} |"
         )
 
 
