@@ -8,9 +8,10 @@ example-robot-data on the README's weld line (pose IK, URDF torque, position and
 limits, 10 x effort per second torque rate, 0.5 m/s tool speed). For each, the plan is
 solved once, then re-planned (:func:`spctom_casadi.online.replan`, 20 ms latency) at the
 given fractions of its motion time, with unchanged limits and with torque-rate limits 20 %
-higher, and stopped there (:func:`spctom_casadi.online.stop`). "warm": the same re-plans a
-second time in the process (the shared NLP of that grid built, the libraries compiled);
-"first": the first re-plan of each kind. Every figure is the wall time of the whole call:
+higher, and stopped there (:func:`spctom_casadi.online.stop`). "new node": a re-plan at a
+node no earlier one joined at (what a controller re-planning at a new instant gets: the NLP
+of the plan's intervals from there is built first, the libraries are compiled); "warm": the
+same re-plan again (that NLP built). Every figure is the wall time of the whole call:
 the cut, the solve, the splice and its certificate. Targets (issue 23): the elbow <= 50 ms,
 the UR5 weld line <= 150 ms per warm re-plan.
 """
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import spctom_casadi as sc
 from spctom_casadi import online, solvers
+from spctom_casadi.errors import PlanningError
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "docs" / "examples"))
 from ur5_online import UR5, weld_problem  # noqa: E402  (the worked example's problem)
@@ -59,14 +61,21 @@ def run_case(name, dyn, limits, target, fractions, repeat) -> None:
         "stop, cold": lambda t: online.stop(plan, t, latency=0.02, intervals=N),
     }
     print(f"\n{name}: plan T = {plan.motion_time:.4f} s, N = {plan.t.size - 1}")
-    print("| re-plan | first [ms] | warm median [ms] | warm max [ms] | iterations | T after [s] |")
+    print("| re-plan | new node [ms] | warm median [ms] | warm max [ms] | iterations | T after |")
     print("|---|---|---|---|---|---|")
-    for kind, call in kinds.items():
+    step, failed = plan.motion_time / N, []
+    for index, (kind, call) in enumerate(kinds.items()):
         first, warm, its, Ts = [], [], [], []
         for f in fractions:
             t = f * plan.motion_time
-            ms, out = timed(lambda t=t, call=call: call(t))
-            first.append(ms)
+            # two nodes later per kind: a node no earlier re-plan joined at, so its grid
+            # (the plan's intervals from there) has no NLP built in the process yet
+            later = t + 2 * (index + 1) * step
+            try:
+                first.append(timed(lambda later=later, call=call: call(later))[0])
+            except PlanningError as err:  # the old route, from inside an interval
+                failed.append(f"{kind} at t = {later:.4f} s: {err.status.value}")
+            call(t)  # the grid of t built
             for _ in range(repeat):
                 ms, out = timed(lambda t=t, call=call: call(t))
                 warm.append(ms)
@@ -77,6 +86,8 @@ def run_case(name, dyn, limits, target, fractions, repeat) -> None:
             f"{max(warm):.0f} | {min(its)}-{max(its)} | {min(Ts):.4f}-{max(Ts):.4f} |"
         )
     print(f"target: warm re-plan <= {target:.0f} ms")
+    for line in failed:
+        print(f"no plan (not in the new-node column): {line}")
 
 
 def main() -> None:
