@@ -23,10 +23,11 @@ Decisions:
   1-3 iterations on the UR5 weld line, 2-19 on the elbow, whose pseudo-jerk, free to jump
   at the join, moves the optimum by ~5e-7), with others it starts next to the answer. A
   stop starts cold on that grid (the warm start measured slower). Where fewer than
-  :data:`MIN_INTERVALS` intervals are left, or ``intervals`` is given, the join is t +
-  latency itself and the grid the plan's N over what is left (from a state inside an
-  interval, the plan's own step measured up to 20 % slower on the elbow: 2.917 against
-  2.452 s from t = 0.5 s, N = 100; N over the rest: 2.4504 s).
+  :data:`MIN_INTERVALS` intervals are left, the join is that node and the grid the plan's
+  N over what is left, cold; with ``intervals`` given, the join is t + latency itself (from
+  a state inside an interval, the plan's own step measured up to 20 % slower on the elbow:
+  2.917 against 2.452 s from t = 0.5 s, N = 100; N over the rest: 2.4504 s), and such a
+  state can be refused (:func:`_on_the_grid`).
 - A time-optimal plan rides its limits, so from its state a tighter limit is often out of
   reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
   tried): refused with the state, the limits and the solver's status.
@@ -112,7 +113,8 @@ def replan(
     grid = _on_the_grid(plan, t_join, goal) if own_grid else None
     warm = None
     if grid is not None:
-        t_join, options["intervals"], warm = grid
+        t_join, intervals, warm = grid
+        options["intervals"] = intervals or fine
     options.setdefault("intervals", fine)
     head, rest = plan.before(t_join), plan.after(t_join)
     old = _parts(plan)[-1].limits
@@ -405,12 +407,21 @@ def _on_the_grid(plan: Trajectory, t_join: float, goal: State):
     the plan's last part at or after ``t_join`` and its intervals from there (at least
     MIN_INTERVALS left), with that part's solution and multipliers as the warm start (a
     stop: none; its optimum is far from the rest of the plan, and the warm start measured
-    slower there); None without such a node."""
+    slower there); with fewer left, that node and no grid (the caller's default, cold);
+    None without a node before the end.
+
+    Why a node also there: a node's state keeps the rows the plan's NLP kept, while a state
+    inside an interval may break one by up to the certificate's tolerance, and then the new
+    NLP's first rows have no solution (the elbow's plan at t = 1.342 s, where two joints'
+    rate rows ask for the pseudo-jerk in [8.5436, 8.5370]; 1 of 15 same-limit re-plans from
+    t + latency refused)."""
     last = _parts(plan)[-1]
     N = last.t.size - 1
     k = int(np.searchsorted(last.t, t_join, side="left"))
-    if not 0 < k <= N - MIN_INTERVALS:
+    if not 0 < k < N:
         return None
+    if k > N - MIN_INTERVALS:
+        return float(last.t[k]), None, None
     warm_start = getattr(last, "warm_start", None)
     warm = None if warm_start is None or goal.free_s else (warm_start, k)
     return float(last.t[k]), N - k, warm

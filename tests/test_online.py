@@ -125,7 +125,7 @@ def test_a_tighter_limit_out_of_reach_is_refused(elbow, ipopt_plan):
     """The plan rides its torque-rate limits near its end: from its state there, 10 % less
     is out of reach: refused naming the state and the limits, never planned over them."""
     _, limits = elbow
-    with pytest.raises(PlanningError, match=r"no plan from the state at t = 2\.2 s") as err:
+    with pytest.raises(PlanningError, match=r"no plan from the state at t = 2\.2\d* s") as err:
         online.replan(ipopt_plan, 2.2, limits.scale_jerk(0.9))
     assert err.value.status in (Status.INFEASIBLE, Status.NOT_CONVERGED)
 
@@ -462,6 +462,19 @@ def test_the_warm_start_is_stationary_for_the_rest_s_own_nlp(elbow, ipopt_plan):
     sliced = _rest_of_w(ws.lam_x, rest.layout, k), rest._rest_of_g(ws.lam_g, N, k)
     bare = _stationarity(rest, rest.last_solution, *sliced, p)[: N - k]
     assert abs(bare[0]) > 0.1 > 100 * np.abs(residual).max()
+
+
+def test_a_late_re_plan_joins_at_a_node_too(elbow, ipopt_plan):
+    """Within the plan's last MIN_INTERVALS intervals the re-plan still joins at the plan's
+    first node after t + latency (cold, the plan's N over the rest): a state inside an
+    interval may break a row by up to the certificate's tolerance, which the new NLP's first
+    rows do not allow (_on_the_grid), while a node keeps the rows of the plan's NLP."""
+    t = 0.95 * ipopt_plan.motion_time
+    spliced = online.replan(ipopt_plan, t, latency=0.02)
+    head, new = spliced.parts
+    k = int(np.searchsorted(ipopt_plan.t, t + 0.02))
+    assert head.t[-1] == ipopt_plan.t[k] and new.t.size - 1 == ipopt_plan.t.size - 1
+    assert spliced.check_result.within_limits and not spliced.check_result.defects
 
 
 def test_a_pctom_re_plan_keeps_the_plan_s_interval_count(elbow):
