@@ -448,6 +448,25 @@ def test_engine_starts_a_task_after_the_ones_it_follows(tmp_path):
     assert then_start >= first_end
 
 
+def _sigterm_disposition() -> str:
+    return str(signal.getsignal(signal.SIGTERM))
+
+
+def test_a_local_worker_dies_on_sigterm_whatever_its_parent_does_with_it():
+    """The batch stops its local workers with SIGTERM (engine._terminate). The CLI handles
+    SIGTERM itself (a KeyboardInterrupt, exit 143), and a forked worker inherits that: the
+    worker took its own termination for a task's failure and waited for the next task, so a
+    Ctrl-C'd pool batch exited after 20 s (its join waits 10 s per worker) instead of 0.2 s.
+    A worker's SIGTERM is the default action, whatever the parent installed."""
+    previous = signal.signal(signal.SIGTERM, lambda *_: None)  # as the CLI's handler does
+    try:
+        with Engine(workers=2) as engine:
+            [(_, value, error)] = list(engine.run([Task("t", _sigterm_disposition)]))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert error is None and value == str(signal.SIG_DFL)
+
+
 def _swallow_ctrl_c() -> str:
     """What CasADi and Ipopt may do with a Ctrl-C: catch it and return a failure."""
     try:

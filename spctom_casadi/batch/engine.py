@@ -96,8 +96,11 @@ class _Queue:
 
 def _worker_start() -> None:
     """A local worker ignores SIGINT and ends when the batch process dies (SIGKILL, crash):
-    a pool worker would otherwise go on with the queued tasks, for nobody."""
+    a pool worker would otherwise go on with the queued tasks, for nobody. SIGTERM, with
+    which the batch stops it (:func:`_terminate`), kills it: a handler inherited from the
+    parent (the CLI's raises KeyboardInterrupt) would be taken for a task's failure."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     parent = os.getppid()
 
     def watch() -> None:
