@@ -743,14 +743,14 @@ class Transcription:
         """
         if k == 0:
             return lam_x, lam_g
-        n, d = self.N, self._defects  # the rest's intervals (N - k above); the plan's n + k
-        steps = lam_g_old[d * (n + k) : d * (n + k) + n + k - 1]  # the plan's mu_j
+        n = self.N  # the rest's intervals (N - k above); the plan's n + k
+        steps = self._g_blocks(lam_g_old, n + k)[1]  # the plan's mu_j
         c = n / (n + steps[k - 1])
         if not np.isfinite(c) or c <= 0:  # no balance by a positive scale: leave them
             return lam_x, lam_g
         lam_x, lam_g = c * lam_x, c * lam_g
         j = np.arange(n - 1)
-        lam_g[d * n : d * n + n - 1] = (j + 1) * (1 - c) + c * (steps[k + j] - steps[k - 1])
+        self._g_blocks(lam_g, n)[1][:] = (j + 1) * (1 - c) + c * (steps[k + j] - steps[k - 1])
         return lam_x, lam_g
 
     def _row_counts(self, N: int) -> tuple[int, int, int]:
@@ -767,16 +767,19 @@ class Transcription:
         pseudo-jerk at an interval's start is free: none for it)."""
         return 4 if self.control == "linear" else 3
 
+    def _g_blocks(self, g: np.ndarray, N: int) -> tuple[np.ndarray, ...]:
+        """Views of the blocks of a vector laid out as g on N intervals (g's values or its
+        multipliers): the defects, the steps' equalities, the second- and third-order rows."""
+        d, (nd, n2, _) = self._defects, self._row_counts(N)
+        return g[: d * N], g[d * N : nd], g[nd : nd + n2], g[nd + n2 :]
+
     def _rest_of_g(self, lam_g: np.ndarray, N_old: int, k: int) -> np.ndarray:
         """The rows of intervals k, k + 1, ... of g on N_old intervals (the defects, the
         steps' equalities, the second- and third-order rows, the last node's rows): each
         block is interval-major, so the rest is the block's slice."""
-        d, (nd, n2, n3) = self._defects, self._row_counts(N_old)
+        defects, steps, rows2, rows3 = self._g_blocks(lam_g, N_old)
         last = self._r[1] if self.control == "linear" else 0  # the last node's own rows
-        b3 = (n3 - last) // N_old
-        defects, steps = lam_g[: d * N_old], lam_g[d * N_old : nd]
-        rows2, rows3 = lam_g[nd : nd + n2], lam_g[nd + n2 :]
-        b2 = n2 // N_old
+        d, b2, b3 = self._defects, rows2.size // N_old, (rows3.size - last) // N_old
         return np.concatenate([defects[d * k :], steps[k:], rows2[b2 * k :], rows3[b3 * k :]])
 
     def _start(self, guess: Trajectory | None) -> np.ndarray:
