@@ -5,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path as FsPath
 
@@ -406,3 +407,30 @@ def test_a_damaged_library_is_compiled_again_not_loaded(cache, problem):
     while not list(cache.glob("pieces_*.so")) and time.monotonic() < deadline:
         time.sleep(0.5)
     assert Transcription(dyn, 20, limits=limits)._pieces.code == "compiled"
+
+
+def test_a_table_slot_released_while_its_lock_is_held_does_not_wait_for_itself(monkeypatch):
+    """A slot is released by a weakref finalizer, which the garbage collector may run at any
+    allocation, also in the thread inside TableSlot's locked block: the release must then
+    go through (a re-entrant lock), not wait for the lock its own thread holds (a benchmark
+    hung so). The lock is swapped for a fresh one of its kind, so that a release that does
+    wait leaves no held lock behind for the other tests; 10 s is far beyond the
+    microseconds a release takes."""
+    reentrant = isinstance(pieces.TableSlot._lock, type(threading.RLock()))
+    fresh = threading.RLock() if reentrant else threading.Lock()
+    monkeypatch.setattr(pieces.TableSlot, "_lock", fresh)
+    calls = []
+    slot = pieces.TableSlot(lambda *args: calls.append(args), "no-library", np.zeros((4, 2)))
+    done = []
+
+    def release_under_the_lock():
+        with pieces.TableSlot._lock:
+            slot._release()  # what the collector would run here
+        done.append(True)
+
+    worker = threading.Thread(target=release_under_the_lock, daemon=True)
+    worker.start()
+    worker.join(timeout=10.0)
+    assert done, "the release waited for the lock its own thread holds"
+    assert calls[-1] == (slot.slot, 0.0, 0)  # the slot emptied in the library
+    assert slot.slot not in pieces.TableSlot._used["no-library"]

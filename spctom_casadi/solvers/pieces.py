@@ -206,7 +206,11 @@ class TableSlot:
     """A coefficient table registered in a slot of a pieces library, for as long as this
     object lives (it holds the array; the slot is freed and emptied with it)."""
 
-    _lock = threading.Lock()
+    # re-entrant: a slot is released by a finalizer, which the garbage collector may run in
+    # the thread that holds the lock, at any allocation inside the block below (with a plain
+    # Lock that thread then waits for itself: a benchmark hung so, its main thread in
+    # acquire() and no other Python thread)
+    _lock = threading.RLock()
     _used: dict[str, set[int]] = {}  # per library file: the slots in use
 
     def __init__(self, register: ca.Function, library: str, table: np.ndarray) -> None:
