@@ -22,7 +22,10 @@ Decisions:
   limits Ipopt confirms the rest of the plan (the principle of optimality on the same grid;
   1-3 iterations on the UR5 weld line, 2-19 on the elbow, whose pseudo-jerk, free to jump
   at the join, moves the optimum by ~5e-7), with others it starts next to the answer. A
-  stop starts cold on that grid (the warm start measured slower). Where fewer than
+  stop starts cold on that grid (the warm start measured slower), or first on a grid of
+  its own (:data:`STOP_INTERVALS`) where the state rides no rate limit and that grid's step
+  is no coarser than the plan's (the UR5 weld line's stops: 96-181 ms instead of
+  295-2437 ms, the same stops within 0.2 %). Where fewer than
   :data:`MIN_INTERVALS` intervals are left, the join is that node and the grid the plan's
   N over what is left, cold; with ``intervals`` given, the join is t + latency itself (from
   a state inside an interval, the plan's own step measured up to 20 % slower on the elbow:
@@ -64,9 +67,9 @@ import numpy as np
 from spctom_casadi import solvers
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem import curves
-from spctom_casadi.problem.constraints import Rows, second_order
+from spctom_casadi.problem.constraints import Rows, second_order, third_order, third_order_values
 from spctom_casadi.problem.dynamics import PathDynamics
-from spctom_casadi.problem.limits import Limits
+from spctom_casadi.problem.limits import Limits, limit_ratio
 from spctom_casadi.problem.states import State, stop_at
 from spctom_casadi.trajectory import TOLERANCE, Check, Trajectory
 
@@ -90,6 +93,17 @@ TRY_ITERATIONS = 150
 # 1 - 1e-6; the PCTOM's start 0.742 s against 0.710 s at 0.7 T) pay for no second solve.
 LATE_STOP = 0.1
 END_OF_PATH = 1e-3
+# A stop from a state off every rate limit is tried first on a grid of its own, this many
+# intervals: a stop is short (the UR5 weld line's 50 ms are 10 of its plan's steps, which
+# the plan's remaining 16-176 intervals cut into 0.3-3 ms steps), and kept where its step is
+# no coarser than the plan's. From a state that rides a rate limit (within RATE_ARC of it)
+# the stop stays on the plan's grid: there the rate row pins the pseudo-jerk to the state,
+# an arc another grid's linear pieces cannot follow (the elbow's joins ride one at every
+# instant tried, 0.994-1.0, and its stops' tries on 20 intervals failed at 9 of 10, in
+# 76-128 ms each; the UR5's ride the tool speed, rates 0.0005-0.034 of their limits)
+STOP_INTERVALS = 20
+STOP_TRY_ITERATIONS = 60  # the UR5 weld line's stops there take 20-42
+RATE_ARC = 0.9
 
 
 def replan(
@@ -137,10 +151,20 @@ def replan(
     too_fast = head.end.sd > velocity_room(plan.dynamics, limits, head.end.s)
     # else no plan can start there within the new limits
     tries = [] if slows and too_fast else _straight_on(method, rest, warm, options, fine, goal)
+    own_stop = own_grid and goal.free_s and options["intervals"] > STOP_INTERVALS
+    if tries and own_stop and not _on_a_rate_arc(plan, t_join, limits):
+        tries.insert(0, _own_stop_grid(rest, options))
+    step = float(np.max(np.diff(_parts(plan)[-1].t)))
+
+    def again(spliced: SplicedTrajectory) -> bool:
+        stop = spliced.parts[-1]
+        coarse = stop.motion_time / (stop.t.size - 1) > step
+        return goal.free_s and (coarse or _brakes_late(stop, rest, goal.s))
+
     planned = _planned(
         tries,
         lambda guess, opts: solve_from(head, _tries(opts) if slows else opts, **guess),
-        again=lambda spliced: goal.free_s and _brakes_late(spliced.parts[-1], rest, goal.s),
+        again=again,
         raise_last=not slows,
     )
     if planned is not None:
@@ -375,6 +399,27 @@ def _straight_on(
     return tries
 
 
+def _own_stop_grid(rest: Trajectory, options: dict) -> tuple[dict, dict]:
+    """The first try of a stop on the default grid: on a grid of its own,
+    :data:`STOP_INTERVALS` intervals, from the plan's rest, Ipopt's iterations capped at
+    :data:`STOP_TRY_ITERATIONS`; the caller goes on to the plan's grid where its step is
+    coarser than the plan's."""
+    capped = _tries(options, STOP_TRY_ITERATIONS)
+    return {"guess": rest}, capped | {"intervals": STOP_INTERVALS}
+
+
+def _on_a_rate_arc(plan: Trajectory, t: float, limits: Limits) -> bool:
+    """Whether ``plan`` at t rides a rate row of ``limits`` (torque rate, joint jerk) within
+    :data:`RATE_ARC` of its limit, with its own pseudo-jerk there."""
+    if not limits.has_rates:
+        return False
+    s, sd, sdd, sddd = (np.ravel(v)[:1] for v in plan.state(t))
+    rows = third_order(plan.dynamics.evaluate(s), limits)
+    return bool(
+        limit_ratio(third_order_values(rows, sd, sdd, sddd), rows.lo, rows.hi)[0] >= RATE_ARC
+    )
+
+
 def _planned(tries: list, solve, again, raise_last: bool):
     """The first of ``tries`` that plans, unless ``again(plan)``: then the next ones too, and
     the fastest of those that plan; None when none does, or, with ``raise_last``, the last
@@ -427,11 +472,11 @@ def _on_the_grid(plan: Trajectory, t_join: float, goal: State):
     return float(last.t[k]), N - k, warm
 
 
-def _tries(options: dict) -> dict:
+def _tries(options: dict, iterations: int = TRY_ITERATIONS) -> dict:
     """``options`` for a try with a route to fall back on: Ipopt's iterations capped at
-    :data:`TRY_ITERATIONS` unless the caller set them."""
+    ``iterations`` unless the caller set them."""
     return options | {
-        "ipopt_options": {"ipopt.max_iter": TRY_ITERATIONS} | options.get("ipopt_options", {})
+        "ipopt_options": {"ipopt.max_iter": iterations} | options.get("ipopt_options", {})
     }
 
 

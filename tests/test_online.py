@@ -16,10 +16,12 @@ import pytest
 from spctom_casadi import load_limits, load_path, load_robot, online, solvers
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.model.joint_path import waypoint_path
+from spctom_casadi.problem.constraints import third_order, third_order_values
 from spctom_casadi.problem.dynamics import PathDynamics
+from spctom_casadi.problem.limits import limit_ratio
 from spctom_casadi.problem.states import State, stop_at
 from spctom_casadi.retime import kinematic_limits, kinematic_robot
-from spctom_casadi.trajectory import Trajectory
+from spctom_casadi.trajectory import TOLERANCE, Trajectory
 
 
 @pytest.fixture(scope="module")
@@ -488,3 +490,63 @@ def test_a_pctom_re_plan_keeps_the_plan_s_interval_count(elbow):
     head, new = spliced.parts
     assert head.t[-1] == pytest.approx(0.52, abs=1e-12) and new.t.size - 1 == 300
     assert spliced.motion_time <= plan.motion_time * (1 + 1e-6)
+
+
+def _line_plan(length: float):
+    """Plain retiming (identity dynamics) on the straight joint line q = (L, L / 2) s, joint 1
+    limited to velocity 1, acceleration 2, jerk 10: at mid-motion it cruises at 1 rad/s, off
+    every rate limit (jerk 0)."""
+    path = waypoint_path("line", [[0.0, 0.0], [length, length / 2]])
+    dyn = PathDynamics(kinematic_robot(2), path)
+    limits = kinematic_limits(2, velocity=1.0, acceleration=2.0, jerk=10.0)
+    return solvers.solve("ipopt", dyn, limits)
+
+
+def test_a_short_stop_is_planned_on_a_grid_of_its_own():
+    """A 20-rad line (T ~ 20.7 s, steps of 0.10 s) stopped at mid-motion: the stop, 0.7 s by
+    the closed form (test above), is planned on online.STOP_INTERVALS intervals (35 ms
+    steps) instead of the plan's remaining 100 (7 ms). Its time: no less than the closed
+    form less the certificate's tolerance (a plan may ride its limits by 1e-3), no more
+    than the closed form plus one step (the pseudo-jerk is continuous on the grid, so each
+    of the closed form's jerk jumps is spread over an interval: measured +0.04 steps)."""
+    plan = _line_plan(20.0)
+    stopped = online.stop(plan, 0.5 * plan.motion_time)
+    stop = stopped.parts[-1]
+    step = stop.motion_time / online.STOP_INTERVALS
+    assert stop.t.size - 1 == online.STOP_INTERVALS and step <= np.diff(plan.t).max()
+    T = 1.0 / 2.0 + 2.0 / 10.0
+    assert T * (1 - TOLERANCE) <= stop.motion_time <= T + step
+    assert stopped.check_result.within_limits and not stopped.check_result.defects
+
+
+def test_a_stop_whose_own_grid_is_coarser_than_the_plan_s_goes_on_the_plan_s():
+    """The 2-rad line (T ~ 2.7 s, steps of 13.5 ms): the same 0.7 s stop on 20 intervals
+    would take 35 ms steps, coarser than the plan's, where a grid may not follow the state;
+    the stop kept is on the plan's own grid, no coarser than its step, and matches the
+    closed form to the grid's 1e-4 (test above)."""
+    plan = _line_plan(2.0)
+    stopped = online.stop(plan, 0.5 * plan.motion_time)
+    stop = stopped.parts[-1]
+    assert stop.motion_time / (stop.t.size - 1) <= np.diff(plan.t).max()
+    assert stop.motion_time == pytest.approx(1.0 / 2.0 + 2.0 / 10.0, rel=1e-4)
+
+
+def test_a_stop_from_a_rate_arc_tries_no_grid_of_its_own(monkeypatch, elbow, ipopt_plan):
+    """The elbow's plan rides a torque-rate limit at the join (checked here): a grid other
+    than the plan's cannot follow that arc (online.RATE_ARC), so no try is made on
+    STOP_INTERVALS intervals."""
+    dyn, limits = elbow
+    t_join = float(ipopt_plan.t[np.searchsorted(ipopt_plan.t, 0.3 * ipopt_plan.motion_time)])
+    s, sd, sdd, sddd = (np.ravel(v)[:1] for v in ipopt_plan.state(t_join))
+    rows = third_order(dyn.evaluate(s), limits)
+    ratio = limit_ratio(third_order_values(rows, sd, sdd, sddd), rows.lo, rows.hi)[0]
+    assert ratio >= online.RATE_ARC
+    grids, real = [], solvers.solve
+
+    def recorded(method, dyn, limits, **kw):
+        grids.append(kw.get("intervals"))
+        return real(method, dyn, limits, **kw)
+
+    monkeypatch.setattr(online.solvers, "solve", recorded)
+    online.stop(ipopt_plan, t_join)
+    assert grids and online.STOP_INTERVALS not in grids
