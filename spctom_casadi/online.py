@@ -132,6 +132,9 @@ def replan(
     options.setdefault("intervals", fine)
     head, rest = plan.before(t_join), plan.after(t_join)
     old = _parts(plan)[-1].limits
+    step = float(np.max(np.diff(_parts(plan)[-1].t)))  # the plan's (uniform for Ipopt)
+    given = method == "ipopt" and not own_grid and not goal.free_s
+    hint = _coarse_grid(rest, options["intervals"], step) if given else ""
 
     def solve_from(head: Trajectory, options: dict, **guess) -> SplicedTrajectory:
         try:
@@ -142,7 +145,7 @@ def replan(
             raise PlanningError(
                 err.status,
                 f"no plan from the state at t = {head.t[-1]:.6g} s {head.end} to {goal} "
-                f"within limits {limits.name!r}: {err}",
+                f"within limits {limits.name!r}: {err}{hint}",
                 err.info,
             ) from err
         return splice(head, new)
@@ -154,7 +157,6 @@ def replan(
     own_stop = own_grid and goal.free_s and options["intervals"] > STOP_INTERVALS
     if tries and own_stop and not _on_a_rate_arc(plan, t_join, limits):
         tries.insert(0, _own_stop_grid(rest, options))
-    step = float(np.max(np.diff(_parts(plan)[-1].t)))
 
     def again(spliced: SplicedTrajectory) -> bool:
         stop = spliced.parts[-1]
@@ -397,6 +399,22 @@ def _straight_on(
     if warm is not None:
         tries.append(({"guess": rest}, options | {"intervals": fine}))
     return tries
+
+
+def _coarse_grid(rest: Trajectory, intervals: int, step: float) -> str:
+    """A hint for a refused re-plan on a grid the caller gave: where ``intervals`` over the
+    plan's remaining time make steps coarser than the plan's ``step`` (from a state that
+    rides a limit, such a grid may not follow the arc: the elbow's N = 200 plan re-planned
+    on 100 intervals from t + 20 ms was refused at 7 of 17 instants, on 200 at 1)."""
+    ahead = rest.motion_time / intervals
+    if ahead <= step * (1 + 1e-9):
+        return ""
+    return (
+        f" (intervals={intervals} over the plan's remaining {rest.motion_time:.4g} s step "
+        f"about {1e3 * ahead:.3g} ms, coarser than the plan's {1e3 * step:.3g} ms: from a "
+        "state that rides a limit a coarser grid may find no plan; the default grid is the "
+        "plan's own)"
+    )
 
 
 def _own_stop_grid(rest: Trajectory, options: dict) -> tuple[dict, dict]:

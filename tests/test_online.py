@@ -550,3 +550,21 @@ def test_a_stop_from_a_rate_arc_tries_no_grid_of_its_own(monkeypatch, elbow, ipo
     monkeypatch.setattr(online.solvers, "solve", recorded)
     online.stop(ipopt_plan, t_join)
     assert grids and online.STOP_INTERVALS not in grids
+
+
+@pytest.mark.parametrize("intervals, hinted", [(20, True), (400, False)])
+def test_a_refused_re_plan_on_a_coarser_grid_says_so(monkeypatch, ipopt_plan, intervals, hinted):
+    """A re-plan refused on a grid the caller gave names the grid's step where it is coarser
+    than the plan's (from a state riding a limit such a grid may not follow the arc: docs/
+    online.md); the refusal is forced here, so that the message is what is tested. The
+    plan's 100 steps of 24.5 ms: 20 intervals over its remaining ~1.9 s step ~96 ms, 400
+    step ~5 ms."""
+
+    def refused(*args, **kwargs):
+        raise PlanningError(Status.INFEASIBLE, "forced: Ipopt: Infeasible_Problem_Detected")
+
+    monkeypatch.setattr(online.solvers, "solve", refused)
+    with pytest.raises(PlanningError) as err:
+        online.replan(ipopt_plan, 0.5, latency=0.02, intervals=intervals)
+    assert ("coarser than the plan's" in str(err.value)) == hinted
+    assert err.value.status is Status.INFEASIBLE
