@@ -26,11 +26,14 @@ Decisions:
   its own (:data:`STOP_INTERVALS`) where the state rides no rate limit and that grid's step
   is no coarser than the plan's (the UR5 weld line's stops: 96-181 ms instead of
   295-2437 ms, the same stops within 0.2 %). Where fewer than
-  :data:`MIN_INTERVALS` intervals are left, the join is that node and the grid the plan's
-  N over what is left, cold; with ``intervals`` given, the join is t + latency itself (from
-  a state inside an interval, the plan's own step measured up to 20 % slower on the elbow:
-  2.917 against 2.452 s from t = 0.5 s, N = 100; N over the rest: 2.4504 s), and such a
-  state can be refused (:func:`_on_the_grid`).
+  :data:`MIN_INTERVALS` intervals are left, the join is that node and the grid
+  :data:`LATE_DENSITY` times the plan's intervals left (at least :data:`LATE_MIN`), cold,
+  then the plan's N over what is left where that fails (the UR5's and the elbow's
+  re-plans at 0.9-0.96 T: 12-79 ms on the denser grid, T within 0.3 % of the N-interval
+  grid's, which took 268-4449 ms, 20-148 iterations); with ``intervals`` given, the join
+  is t + latency itself (from a state inside an interval, the plan's own step measured up
+  to 20 % slower on the elbow: 2.917 against 2.452 s from t = 0.5 s, N = 100; N over the
+  rest: 2.4504 s), and such a state can be refused (:func:`_on_the_grid`).
 - A time-optimal plan rides its limits, so from its state a tighter limit is often out of
   reach (the elbow's plan with torque-rate limits cut by 10 %: infeasible at every t
   tried): refused with the state, the limits and the solver's status.
@@ -74,6 +77,8 @@ from spctom_casadi.problem.states import State, stop_at
 from spctom_casadi.trajectory import TOLERANCE, Check, Trajectory
 
 MIN_INTERVALS = 20
+LATE_DENSITY = 2  # the grid of a re-plan within the last MIN_INTERVALS: twice the plan's
+LATE_MIN = 8  # intervals left, at least this many
 SLOW_DOWN_MARGIN = 0.1  # the slow-down ends 10 % below the new velocity room, so that the
 # next plan has room to follow a path whose speed room shrinks ahead
 SLOW_DOWN_ROUNDS = 3  # re-aims of its end speed at the s where it ends
@@ -127,8 +132,7 @@ def replan(
     grid = _on_the_grid(plan, t_join, goal) if own_grid else None
     warm = None
     if grid is not None:
-        t_join, intervals, warm = grid
-        options["intervals"] = intervals or fine
+        t_join, options["intervals"], warm = grid
     options.setdefault("intervals", fine)
     head, rest = plan.before(t_join), plan.after(t_join)
     old = _parts(plan)[-1].limits
@@ -386,17 +390,19 @@ def _straight_on(
     method: str, rest, warm, options: dict, fine: int, goal: State
 ) -> list[tuple[dict, dict]]:
     """The tries (guess, options) of a plan straight on from the join: for Ipopt from the
-    plan's rest, warm on its remaining intervals where there is a warm start, then cold on
-    its N over the rest (``fine``), which resolves some transitions to new limits that the
-    coarser grid misses. A stop: from the plan's rest, then (where that fails or brakes
-    late, :func:`_brakes_late`) from the PCTOM's fastest stop, the solver's own start
-    between these states, with Ipopt's iterations capped."""
+    plan's rest, warm on its remaining intervals where there is a warm start. A stop: from
+    the plan's rest, then (where that fails or brakes late, :func:`_brakes_late`) from the
+    PCTOM's fastest stop, the solver's own start between these states, with Ipopt's
+    iterations capped. Then, where these grids are not the plan's N over the rest
+    (``fine``), cold on that, which resolves some transitions to new limits that the
+    coarser grid misses."""
     if method != "ipopt":
         return [({}, options)]
     if goal.free_s:
-        return [({"guess": rest}, options), ({}, _tries(options))]
-    tries = [({"guess": rest, "warm": warm}, options)]
-    if warm is not None:
+        tries = [({"guess": rest}, options), ({}, _tries(options))]
+    else:
+        tries = [({"guess": rest, "warm": warm}, options)]
+    if warm is not None or options["intervals"] < fine:
         tries.append(({"guess": rest}, options | {"intervals": fine}))
     return tries
 
@@ -470,8 +476,8 @@ def _on_the_grid(plan: Trajectory, t_join: float, goal: State):
     the plan's last part at or after ``t_join`` and its intervals from there (at least
     MIN_INTERVALS left), with that part's solution and multipliers as the warm start (a
     stop: none; its optimum is far from the rest of the plan, and the warm start measured
-    slower there); with fewer left, that node and no grid (the caller's default, cold);
-    None without a node before the end.
+    slower there); with fewer left, that node and LATE_DENSITY times the intervals left
+    (at least LATE_MIN), cold; None without a node before the end.
 
     Why a node also there: a node's state keeps the rows the plan's NLP kept, while a state
     inside an interval may break one by up to the certificate's tolerance, and then the new
@@ -484,7 +490,7 @@ def _on_the_grid(plan: Trajectory, t_join: float, goal: State):
     if not 0 < k < N:
         return None
     if k > N - MIN_INTERVALS:
-        return float(last.t[k]), None, None
+        return float(last.t[k]), max(LATE_MIN, LATE_DENSITY * (N - k)), None
     warm_start = getattr(last, "warm_start", None)
     warm = None if warm_start is None or goal.free_s else (warm_start, k)
     return float(last.t[k]), N - k, warm

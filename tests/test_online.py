@@ -468,14 +468,21 @@ def test_the_warm_start_is_stationary_for_the_rest_s_own_nlp(elbow, ipopt_plan):
 
 def test_a_late_re_plan_joins_at_a_node_too(elbow, ipopt_plan):
     """Within the plan's last MIN_INTERVALS intervals the re-plan still joins at the plan's
-    first node after t + latency (cold, the plan's N over the rest): a state inside an
-    interval may break a row by up to the certificate's tolerance, which the new NLP's first
-    rows do not allow (_on_the_grid), while a node keeps the rows of the plan's NLP."""
+    first node after t + latency: a state inside an interval may break a row by up to the
+    certificate's tolerance, which the new NLP's first rows do not allow (_on_the_grid),
+    while a node keeps the rows of the plan's NLP. It plans cold on LATE_DENSITY times the
+    intervals left (finer than the plan's own step, so it can follow the plan's arcs), and
+    with the same limits it reproduces the plan's motion time to the issue's 1e-4 (the rest
+    of the plan is a motion on the finer grid too, so only the grid's own discretization
+    error parts them)."""
     t = 0.95 * ipopt_plan.motion_time
     spliced = online.replan(ipopt_plan, t, latency=0.02)
     head, new = spliced.parts
+    N = ipopt_plan.t.size - 1
     k = int(np.searchsorted(ipopt_plan.t, t + 0.02))
-    assert head.t[-1] == ipopt_plan.t[k] and new.t.size - 1 == ipopt_plan.t.size - 1
+    assert head.t[-1] == ipopt_plan.t[k]
+    assert new.t.size - 1 == max(online.LATE_MIN, online.LATE_DENSITY * (N - k))
+    assert spliced.motion_time == pytest.approx(ipopt_plan.motion_time, rel=1e-4)
     assert spliced.check_result.within_limits and not spliced.check_result.defects
 
 
@@ -568,3 +575,20 @@ def test_a_refused_re_plan_on_a_coarser_grid_says_so(monkeypatch, ipopt_plan, in
         online.replan(ipopt_plan, 0.5, latency=0.02, intervals=intervals)
     assert ("coarser than the plan's" in str(err.value)) == hinted
     assert err.value.status is Status.INFEASIBLE
+
+
+def test_a_late_re_plan_whose_denser_grid_fails_is_planned_on_the_plan_s_n(monkeypatch, ipopt_plan):
+    """The late re-plan's grid of LATE_DENSITY times the intervals left forced to fail: it
+    is planned again on the plan's N over the rest (the route before), certified."""
+    real = solvers.solve
+    N = ipopt_plan.t.size - 1
+
+    def late_grid_fails(method, dyn, limits, *, intervals, **kw):
+        if intervals < N:
+            raise PlanningError(Status.INFEASIBLE, "forced: Ipopt: Infeasible_Problem_Detected")
+        return real(method, dyn, limits, intervals=intervals, **kw)
+
+    monkeypatch.setattr(online.solvers, "solve", late_grid_fails)
+    spliced = online.replan(ipopt_plan, 0.95 * ipopt_plan.motion_time, latency=0.02)
+    assert spliced.parts[-1].t.size - 1 == N
+    assert spliced.check_result.within_limits and not spliced.check_result.defects
