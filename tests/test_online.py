@@ -304,7 +304,10 @@ def test_a_lower_speed_limit_mid_motion_slows_down_first():
     straight joint line, so the speed room is the same all along): the state itself breaks
     the new limit, so the re-plan first slows down within the old limits (the soonest
     motion to 10 % below the new room, sdd = 0), then plans within the new ones; each part
-    keeps its own limits, the joins are continuous, the last part keeps 40 %."""
+    keeps its own limits, the joins are continuous, the last part keeps 40 %. Both solves
+    start from the old plan (its rest; then its rest from where the slow-down ends, slowed
+    to the override's speed: online._slowed_rest), not from the PCTOM between the states
+    (``info.guess`` names the start's method)."""
     from dataclasses import replace
 
     dyn = PathDynamics(kinematic_robot(2), waypoint_path("line", [[0.0, 0.0], [2.0, 1.0]]))
@@ -316,6 +319,7 @@ def test_a_lower_speed_limit_mid_motion_slows_down_first():
     spliced = online.replan(plan, t, slow, latency=0.02)
     head, down, rest = spliced.parts
     assert down.limits is limits and rest.limits is slow
+    assert down.info.guess == "ipopt" and rest.info.guess == "ipopt"
     assert rest.start.sd * 2.0 == pytest.approx(0.9 * 0.4, rel=1e-6)  # q1' = 2
     assert rest.check().ratios["joint_velocity"] <= 1 + 1e-3
     assert spliced.check_result.within_limits and not spliced.check_result.defects
