@@ -337,6 +337,11 @@ def _check_end(end: State, x_end: float) -> None:
 
 
 STOP_RTOL = 1e-4  # the stopping distance's bisection: relative to the distance itself
+# The bisection's grid: each of its ~20 passes is a PCTOM over the candidate stop, a quarter
+# of the cost on 100 intervals (the UR5 weld line's stops: 290 -> ~90 ms); the stop is then
+# planned on ``intervals``, its end moved on where that finer grid needs a little more room
+BISECTION_INTERVALS = 100
+ROOM_STEPS = 20  # such moves, each STOP_RTOL x 10 of the distance, before s_max is taken
 
 
 def pctom_stop(
@@ -351,14 +356,15 @@ def pctom_stop(
     """The fastest stop from ``start`` under the torque (velocity, acceleration) limits: the
     PCTOM from ``start`` to rest at the nearest s_stop <= ``s_max`` where rest can be reached,
     found by bisection on s_stop (the time-optimal stop is the deepest deceleration, so it
-    ends at the nearest such s). Certified as :func:`solve_pctom`; INFEASIBLE when no stop
+    ends at the nearest such s) on :data:`BISECTION_INTERVALS`, then planned on
+    ``intervals`` (s_stop moved on by up to 2 % of the distance where that grid needs it). Certified as :func:`solve_pctom`; INFEASIBLE when no stop
     fits before ``s_max`` (the message gives the start's speed limit there)."""
     check_states(start, State(s_max))
     if start.sd == 0.0:
         raise ValueError(f"the start state {start} is at rest already: nothing to stop")
 
-    def stops(s_stop: float) -> bool:
-        co = dynamics.evaluate(np.linspace(start.s, s_stop, intervals + 1), rates=False)
+    def stops(s_stop: float, n: int = intervals) -> bool:
+        co = dynamics.evaluate(np.linspace(start.s, s_stop, n + 1), rates=False)
         try:
             plan_pctom(dynamics, co, limits.without_rates(), 0.0, start, State(s_stop))
         except PlanningError as err:
@@ -371,10 +377,17 @@ def pctom_stop(
         return solve_pctom(  # raises INFEASIBLE with the start's bound, as any PCTOM does
             dynamics, limits, intervals=intervals, start=start, end=State(s_max), **options
         )
-    lo, hi = start.s, s_max
+    lo, hi, coarse = start.s, s_max, min(intervals, BISECTION_INTERVALS)
     while hi - lo > STOP_RTOL * (hi - start.s):
         mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if stops(mid) else (mid, hi)
+        lo, hi = (lo, mid) if stops(mid, coarse) else (mid, hi)
+    step = 10 * STOP_RTOL * (hi - start.s)
+    for _ in range(ROOM_STEPS):
+        if hi >= s_max or stops(hi):
+            break
+        hi = min(s_max, hi + step)
+    else:
+        hi = s_max
     end = State(hi)
     return solve_pctom(dynamics, limits, intervals=intervals, start=start, end=end, **options)
 
