@@ -263,3 +263,25 @@ def test_rows_that_bound_x_alone_once_per_node_is_exact(arm_dynamics, monkeypatc
     # the same min / max over the same candidate lines, the redundant ones removed: equal up
     # to the order of the comparisons (roundoff, 1e-12 of the largest sd)
     np.testing.assert_allclose(fast.sd, plain.sd, rtol=0, atol=1e-12 * plain.sd.max())
+
+
+def test_the_fastest_stop_of_a_point_on_a_line_is_the_closed_form():
+    """Identity dynamics (plain retiming) on the straight joint line q = (2, 1) s, joint 1 at
+    0.9 rad/s, acceleration limit 2 (no jerk limit: the PCTOM's stop): the fastest stop
+    decelerates at the limit, T = v0 / a = 0.45 s over v0^2 / (2 a) = 0.2025 rad of joint 1,
+    i.e. ds = 0.10125. The bisection runs on BISECTION_INTERVALS and the plan on 400: its
+    end lies no nearer than the closed form (no motion stops sooner; 1e-6 for round-off)
+    and within 2 % of the distance beyond it (the room the finer grid may take, pctom_stop);
+    T to 1e-3 (the PCTOM's O(ds^2) on 400 intervals is far below)."""
+    from spctom_casadi.model.joint_path import waypoint_path
+    from spctom_casadi.problem.states import State
+    from spctom_casadi.retime import kinematic_limits, kinematic_robot
+    from spctom_casadi.solvers.pctom import pctom_stop
+
+    dyn = PathDynamics(kinematic_robot(2), waypoint_path("line", [[0.0, 0.0], [2.0, 1.0]]))
+    limits = kinematic_limits(2, velocity=1.0, acceleration=2.0)
+    stop = pctom_stop(dyn, limits, State(0.1, 0.45))
+    distance = 0.9**2 / (2 * 2.0) / 2.0
+    assert distance * (1 - 1e-6) <= stop.s[-1] - 0.1 <= distance * 1.02
+    assert stop.motion_time == pytest.approx(0.9 / 2.0, rel=1e-3)
+    assert stop.check_result.within_limits and stop.sd[-1] == 0.0
