@@ -11,7 +11,8 @@ per time: each start's stopping time and Ipopt iterations, the stop kept, where 
 and ends along the path, and the wall time of the whole call. Measured 2026-12-21
 (docs/online.md): on the elbow the rest's start stays near the plan's own braking for the
 end of the path at 0.3 / 0.5 / 0.6 T (1.682 / 1.170 / 0.954 s), where the PCTOM's start
-stops in 1.039 / 0.925 / 0.617 s.
+stops in 1.039 / 0.925 / 0.617 s (2026-12-22, its bisection on a coarser grid: 1.039 /
+0.609 / 0.617 s).
 """
 
 from __future__ import annotations

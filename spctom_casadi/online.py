@@ -93,7 +93,7 @@ TRY_ITERATIONS = 150
 # fastest stop, the faster kept: from the rest, Ipopt can stay near the plan's own braking
 # for the end of the path (the elbow's default plan at 0.3 / 0.5 / 0.6 T: 1.682 / 1.170 /
 # 0.954 s, ending at s = 0.94 / 0.970 / 0.972, 0.4-4 % below its rest; from the PCTOM's stop
-# 1.039 / 0.925 / 0.617 s). The stops that brake at once (the UR5 weld line: 50 ms of
+# 1.039 / 0.609 / 0.617 s). The stops that brake at once (the UR5 weld line: 50 ms of
 # 0.1-0.9 s) and those that run to the end of the path (the elbow's from 0.7 T on, s_end
 # 1 - 1e-6; the PCTOM's start 0.742 s against 0.710 s at 0.7 T) pay for no second solve.
 LATE_STOP = 0.1

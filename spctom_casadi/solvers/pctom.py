@@ -357,8 +357,9 @@ def pctom_stop(
     PCTOM from ``start`` to rest at the nearest s_stop <= ``s_max`` where rest can be reached,
     found by bisection on s_stop (the time-optimal stop is the deepest deceleration, so it
     ends at the nearest such s) on :data:`BISECTION_INTERVALS`, then planned on
-    ``intervals`` (s_stop moved on by up to 2 % of the distance where that grid needs it). Certified as :func:`solve_pctom`; INFEASIBLE when no stop
-    fits before ``s_max`` (the message gives the start's speed limit there)."""
+    ``intervals`` (s_stop moved on by up to 2 % of the distance where that grid needs it).
+    Certified as :func:`solve_pctom`; INFEASIBLE when no stop fits before ``s_max`` (the
+    message gives the start's speed limit there)."""
     check_states(start, State(s_max))
     if start.sd == 0.0:
         raise ValueError(f"the start state {start} is at rest already: nothing to stop")
