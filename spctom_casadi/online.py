@@ -542,8 +542,10 @@ def _slowed_rest(plan: Trajectory, s: float, old: Limits, limits: Limits) -> dic
     34-35 Ipopt iterations against 48-59 from the PCTOM between the states). Empty (the
     solver's own start) where the old plan or a ratio below 1 is missing."""
     room_old = velocity_room(plan.dynamics, old, s)
+    if not np.isfinite(room_old) or s >= plan.s[-1]:
+        return {}
     ratio = velocity_room(plan.dynamics, limits, s) / room_old
-    if not (np.isfinite(room_old) and 0 < ratio < 1) or s >= plan.s[-1]:
+    if not 0 < ratio < 1:
         return {}
     after = plan.after(float(np.interp(s, plan.s, plan.t)))
     return {"guess": after.time_scaled(after.motion_time / ratio)}
