@@ -70,11 +70,11 @@ import numpy as np
 from spctom_casadi import solvers
 from spctom_casadi.errors import PlanningError, Status
 from spctom_casadi.problem import curves
-from spctom_casadi.problem.constraints import Rows, second_order, third_order, third_order_values
+from spctom_casadi.problem.constraints import Rows, second_order
 from spctom_casadi.problem.dynamics import PathDynamics
 from spctom_casadi.problem.limits import Limits, limit_ratio
 from spctom_casadi.problem.states import State, stop_at
-from spctom_casadi.trajectory import TOLERANCE, Check, Trajectory
+from spctom_casadi.trajectory import TOLERANCE, Check, Trajectory, limited_values
 
 MIN_INTERVALS = 20
 LATE_DENSITY = 2  # the grid of a re-plan within the last MIN_INTERVALS: twice the plan's
@@ -434,15 +434,14 @@ def _own_stop_grid(rest: Trajectory, options: dict) -> tuple[dict, dict]:
 
 
 def _on_a_rate_arc(plan: Trajectory, t: float, limits: Limits) -> bool:
-    """Whether ``plan`` at t rides a rate row of ``limits`` (torque rate, joint jerk) within
-    :data:`RATE_ARC` of its limit, with its own pseudo-jerk there."""
+    """Whether ``plan`` at t rides a rate limit of ``limits`` (torque rate, joint jerk)
+    within :data:`RATE_ARC` of it, with its own pseudo-jerk there (sampled as the
+    certificate samples it)."""
     if not limits.has_rates:
         return False
-    s, sd, sdd, sddd = (np.ravel(v)[:1] for v in plan.state(t))
-    rows = third_order(plan.dynamics.evaluate(s), limits)
-    return bool(
-        limit_ratio(third_order_values(rows, sd, sdd, sddd), rows.lo, rows.hi)[0] >= RATE_ARC
-    )
+    sampled = limited_values(plan.sample([t]), limits)
+    ratios = [limit_ratio(v, *k.bounds(limits))[0] for k, v in sampled if k.order == 3]
+    return max(ratios) >= RATE_ARC
 
 
 def _planned(tries: list, solve, again, raise_last: bool):
